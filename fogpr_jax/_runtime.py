@@ -1,0 +1,45 @@
+"""Process-level switches for entry points (CLI, notebooks, tests, benchmarks).
+
+The library never flips global JAX settings on import (STYLE.md, "Precision"). Entry points
+call :func:`setup` once, before any JAX computation, to get float64 (FO-GPR needs it: σ_n² =
+1e-6 is below float32's resolution of the unit diagonal) and the XLA CPU flag that MJX needs.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["setup", "enable_x64", "x64_enabled"]
+
+# Without this flag XLA's CPU fusion emitters take minutes (or never return) on MJX's
+# deep kinematic chains; with it a 20-link chain kinematics call takes ~1.7 ms.
+_MJX_CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def enable_x64(enable: bool = True) -> None:
+    """Turn on JAX float64 (call at an entry point, never at library import)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", enable)
+
+
+def x64_enabled() -> bool:
+    import jax
+
+    return bool(jax.config.read("jax_enable_x64"))
+
+
+def setup(x64: bool = True, mjx_cpu_flags: bool = True) -> None:
+    """Prepare the process: XLA flags for MJX on CPU (must precede JAX backend start) and x64.
+
+    Args:
+      x64: enable float64 (the FO-GPR default precision).
+      mjx_cpu_flags: add ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS``. It only takes
+        effect if the JAX backend has not started yet.
+    """
+    if mjx_cpu_flags:
+        flags = os.environ.get("XLA_FLAGS", "")
+        if "xla_cpu_use_fusion_emitters" not in flags:
+            os.environ["XLA_FLAGS"] = (flags + " " + _MJX_CPU_FLAG).strip()
+    if x64:
+        enable_x64(True)
