@@ -1,0 +1,125 @@
+r"""Standard GPR baseline: keep up to N points, refactorise A by Cholesky every step, O(N³).
+
+Points fill slots 0..N-1; once full the oldest point is dropped (sliding window). The mean is
+the same online linear mean as FO-GPR (``params.mean_lr = 0`` gives a zero-mean GP):
+
+.. math::  A = K + σ_n^2 I = L L^T,\quad \mu = W δx_* + k_*^T A^{-1}(Y - X W^T),\quad
+           v = 1 - k_*^T A^{-1} k_* .
+
+``params.capacity`` is ignored (N is static). A failed factorisation (non-finite L) skips the
+point and counts ``n_guard``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from fogpr_jax.gp import _common
+from fogpr_jax.gp._common import Model
+from fogpr_jax.gp.kernels import rbf_gram, rbf_vector
+from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
+from fogpr_jax.gp.params import GPParams
+
+__all__ = ["ExactGPState", "standard_gpr", "gram"]
+
+
+class ExactGPState(NamedTuple):
+    """X (N, d), Y (N, p), mask (N,), L (N, N) Cholesky factor of A on active slots (identity on
+    empty ones), W (p, d), opt_state, count, n_updates, n_skipped, n_guard."""
+
+    X: jax.Array
+    Y: jax.Array
+    mask: jax.Array
+    L: jax.Array
+    W: jax.Array
+    opt_state: Any
+    count: jax.Array
+    n_updates: jax.Array
+    n_skipped: jax.Array
+    n_guard: jax.Array
+
+
+def gram(X, mask, sigma_rbf, sigma_n):
+    """A = K + σ_n² I on active slots, identity on empty ones (so it stays factorisable)."""
+    K = rbf_gram(X, X, sigma_rbf)
+    both = mask[:, None] & mask[None, :]
+    return jnp.where(both, K, 0) + jnp.diag(jnp.where(mask, sigma_n**2, 1).astype(X.dtype))
+
+
+def standard_gpr(
+    max_points: int = 300,
+    dim_x: int = 6,
+    dim_y: int = 6,
+    optimizer: optax.GradientTransformation | None = None,
+    dtype=jnp.float64,
+) -> Model:
+    """Build the O(N³) standard-GPR baseline.
+
+    Args:
+      max_points: static N, the most points kept (oldest dropped after that).
+      dim_x, dim_y: sizes of δx and δp.
+      optimizer: optax transformation for W (rate 1, scaled by ``params.mean_lr``).
+      dtype: float64 (default) or float32.
+
+    Returns:
+      ``Model(init, update, predict, dim_x, dim_y, "standard_gpr", dtype)``.
+    """
+    N = _common.check_int("max_points", max_points)
+    dim_x = _common.check_int("dim_x", dim_x)
+    dim_y = _common.check_int("dim_y", dim_y)
+    dt = _common.resolve_dtype(dtype)
+    opt = default_mean_optimizer() if optimizer is None else optimizer
+
+    def init(params: GPParams) -> ExactGPState:
+        _common.check_params(params)
+        W, opt_state = mean_init(opt, dim_x, dim_y, dt)
+        z = jnp.zeros((), jnp.int32)
+        return ExactGPState(
+            jnp.zeros((N, dim_x), dt), jnp.zeros((N, dim_y), dt), jnp.zeros((N,), bool),
+            jnp.eye(N, dtype=dt), W, opt_state, z, z, z, z,
+        )
+
+    def update(state: ExactGPState, params: GPParams, dx, dp) -> ExactGPState:
+        _common.check_params(params)
+        dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
+        dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
+        ok_in, dx, dp = _common.finite_pair(dx, dp)
+        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr)
+        i = jnp.mod(state.n_updates, N)  # slots fill in order, then the oldest is replaced
+        at_i = jnp.arange(N) == i
+        X = jnp.where(at_i[:, None], dx[None, :], state.X)
+        Y = jnp.where(at_i[:, None], dp[None, :], state.Y)
+        mask = state.mask | at_i
+        A = gram(X, mask, jnp.asarray(params.sigma_rbf, dt), jnp.asarray(params.sigma_n, dt))
+        L = jnp.linalg.cholesky(A)
+        ok_l = jnp.all(jnp.isfinite(L))
+        ok = ok_in & ok_l
+        one = jnp.ones((), jnp.int32)
+        new = (X, Y, mask, L, jnp.minimum(state.count + 1, N).astype(jnp.int32))
+        old = (state.X, state.Y, state.mask, state.L, state.count)
+        X, Y, mask, L, count = _common.select_tree(ok, new, old)
+        W, opt_state = _common.select_tree(ok_in, (W, opt_state), (state.W, state.opt_state))
+        return ExactGPState(
+            X, Y, mask, L, W, opt_state, count,
+            state.n_updates + jnp.where(ok_in, one, 0),
+            state.n_skipped + jnp.where(ok_in, 0, one),
+            state.n_guard + jnp.where(ok_in & ~ok_l, one, 0),
+        )
+
+    def predict(state: ExactGPState, params: GPParams, dx_q):
+        """Posterior mean (p,) and latent variance () at δx_q (d,)."""
+        _common.check_params(params)
+        dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
+        sig = jnp.asarray(params.sigma_rbf, dt)
+        k_star = jnp.where(state.mask, rbf_vector(state.X, dx_q, sig), 0)
+        resid = jnp.where(state.mask[:, None], state.Y - state.X @ state.W.T, 0)
+        v = jax.scipy.linalg.cho_solve((state.L, True), k_star)
+        mean = state.W @ dx_q + v @ resid
+        var = jnp.maximum(1 - jnp.dot(k_star, v), 0)
+        return mean, var
+
+    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "standard_gpr", dt)

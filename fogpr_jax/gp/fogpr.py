@@ -1,0 +1,256 @@
+r"""Fast Online GP Regression (FO-GPR, Hu, Sun & Pan, RA-L 2018, §IV).
+
+The model keeps at most M points and the inverse Gram matrix A⁻¹ of A = K + σ_n² I
+(K_ij = k(x_i, x_j), RBF kernel) in fixed-size slots; empty slots have zero rows/columns in
+``A_inv`` and ``mask = False``. Each update costs O(M²):
+
+- growth (fewer than M points), block/Helmert–Wolf formula, written in slot form:
+  with b = k(X, δx), u = A⁻¹ b, s = 1 + σ_n² − bᵀu (Schur complement) and z = u − e_i,
+  A⁻¹ ← A⁻¹ + z zᵀ / s.
+- replacement (full): forget i* (see :mod:`fogpr_jax.gp.forgetting`) and put δx in its slot.
+  ``replacement="stable"`` (default) removes i* by a Schur-complement downdate
+  A⁻¹ ← A⁻¹ − g gᵀ / g_i (g = A⁻¹ e_i) and then grows into the freed slot, fused in one pass:
+  A⁻¹ ← A⁻¹ − g gᵀ / g_i + z zᵀ / s with u = A⁻¹ b − g (gᵀb) / g_i.
+  ``replacement="rank2"`` is the paper's Sherman–Morrison rank-2 update of the changed row and
+  column, A⁻¹ ← A⁻¹ − [g h] C⁻¹ [g h]ᵀ, h = A⁻¹ d, d = (new − old column),
+  C = [[g_i, 1 + gᵀd], [1 + dᵀg, dᵀh]]. It loses digits when the 2×2 det(C) cancels, which is
+  the usual case because the forgotten point is the most redundant one (see the drift table in
+  benchmarks/results/gp.json).
+
+Prediction uses the current linear mean W (learned by optax on ½‖δp − W δx‖²):
+
+.. math::  \mu(δx_*) = W δx_* + k_*^T A^{-1} (Y - X W^T), \quad
+           v(δx_*) = 1 - k_*^T A^{-1} k_*  \;(\text{latent variance, no } σ_n^2, \ge 0).
+
+Guards: a non-finite δx/δp is skipped (state unchanged, ``n_skipped`` += 1). A non-positive or
+non-finite pivot (g_i), Schur complement s or det(C) skips the point (the GP part of the state
+is unchanged, ``n_guard`` += 1); :func:`refactor` rebuilds A⁻¹ from the stored points.
+
+Precision: float64. At σ_n = 1e-3, σ_n² is ~8 ulp of float32's unit diagonal and even the
+exact inverse rounded to float32 is 10–20 % off; float32 is offered only for σ_n ≥ 0.05
+(tests/gp/test_fogpr.py bounds it).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from fogpr_jax.gp import _common
+from fogpr_jax.gp._common import Model
+from fogpr_jax.gp.forgetting import get_forgetting
+from fogpr_jax.gp.kernels import rbf_gram, rbf_vector
+from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
+from fogpr_jax.gp.params import GPParams
+
+__all__ = ["FOGPRState", "fogpr", "refactor", "REPLACEMENTS"]
+
+REPLACEMENTS = ("stable", "rank2")
+
+
+class FOGPRState(NamedTuple):
+    """FO-GPR state; M = max_capacity slots, d = dim_x, p = dim_y.
+
+    Fields:
+      X: (M, d) stored inputs δx.  Y: (M, p) stored targets δp (raw, not residuals).
+      mask: (M,) bool, slot holds a point.  A_inv: (M, M) inverse of A on active slots.
+      W: (p, d) linear-mean weights.  opt_state: optax state of W.
+      rowsum: (M,) Σ_j A[i, j] over active j (for max-rowsum forgetting).
+      t_in: (M,) int32 update index at which the slot was filled.
+      count: points stored.  n_updates: accepted observations.
+      n_skipped: non-finite observations skipped.  n_guard: numerical guard events.
+    """
+
+    X: jax.Array
+    Y: jax.Array
+    mask: jax.Array
+    A_inv: jax.Array
+    W: jax.Array
+    opt_state: Any
+    rowsum: jax.Array
+    t_in: jax.Array
+    count: jax.Array
+    n_updates: jax.Array
+    n_skipped: jax.Array
+    n_guard: jax.Array
+
+
+def _tiny(dtype):
+    # Pivots below this are treated as lost (σ_n² = 1e-6 ≫ it at float64).
+    return 1e3 * jnp.finfo(dtype).tiny ** 0.5
+
+
+def fogpr(
+    max_capacity: int = 300,
+    dim_x: int = 6,
+    dim_y: int = 6,
+    forgetting="max_rowsum",
+    replacement: str = "stable",
+    optimizer: optax.GradientTransformation | None = None,
+    dtype=jnp.float64,
+) -> Model:
+    """Build an FO-GPR model with static shapes.
+
+    Args:
+      max_capacity: static number of slots; the runtime capacity is ``params.capacity``.
+      dim_x: size d of δx (GP input).  dim_y: size p of δp (GP output).
+      forgetting: "max_rowsum" (paper), "oldest", "min_contribution", or a callable
+        (state, params) -> slot index.
+      replacement: "stable" (downdate + growth, default) or "rank2" (paper's Sherman–Morrison).
+      optimizer: optax transformation for W, built with rate 1 (``params.mean_lr`` scales it);
+        default ``optax.sgd(1.0)``.
+      dtype: float64 (default; needs ``fogpr_jax.setup()``) or float32 (σ_n ≥ 0.05 only).
+
+    Returns:
+      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype)``.
+    """
+    M = _common.check_int("max_capacity", max_capacity)
+    dim_x = _common.check_int("dim_x", dim_x)
+    dim_y = _common.check_int("dim_y", dim_y)
+    if replacement not in REPLACEMENTS:
+        raise ValueError(f"replacement must be one of {REPLACEMENTS}, got {replacement!r}")
+    dt = _common.resolve_dtype(dtype)
+    forget = get_forgetting(forgetting)
+    opt = default_mean_optimizer() if optimizer is None else optimizer
+    rank2 = replacement == "rank2"
+    slots = np.arange(M)
+
+    def init(params: GPParams) -> FOGPRState:
+        _common.check_params(params)
+        W, opt_state = mean_init(opt, dim_x, dim_y, dt)
+        z32 = jnp.zeros((), jnp.int32)
+        return FOGPRState(
+            X=jnp.zeros((M, dim_x), dt),
+            Y=jnp.zeros((M, dim_y), dt),
+            mask=jnp.zeros((M,), bool),
+            A_inv=jnp.zeros((M, M), dt),
+            W=W,
+            opt_state=opt_state,
+            rowsum=jnp.zeros((M,), dt),
+            t_in=jnp.zeros((M,), jnp.int32),
+            count=z32,
+            n_updates=z32,
+            n_skipped=z32,
+            n_guard=z32,
+        )
+
+    def update(state: FOGPRState, params: GPParams, dx, dp) -> FOGPRState:
+        _common.check_params(params)
+        dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
+        dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
+        ok_in, dx, dp = _common.finite_pair(dx, dp)
+        sig_rbf = jnp.asarray(params.sigma_rbf, dt)
+        c = 1 + jnp.asarray(params.sigma_n, dt) ** 2
+        cap = jnp.clip(jnp.asarray(params.capacity, jnp.int32), 1, M)
+        tiny = _tiny(dt)
+
+        full = state.count >= cap
+        i = jnp.where(full, forget(state, params), state.count).astype(jnp.int32)
+        at_i = jnp.asarray(slots) == i
+        others = state.mask & ~at_i  # points that stay
+
+        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr)
+
+        b = jnp.where(others, rbf_vector(state.X, dx, sig_rbf), 0)
+        # Old column of K at slot i (zero while growing): for row sums and the rank-2 form.
+        k_old = jnp.where(others & full, rbf_vector(state.X, state.X[i], sig_rbf), 0)
+        A = state.A_inv
+        g = A[:, i] * full  # A⁻¹ e_i (zero column while growing)
+        r = g[i]
+        r_ok = jnp.isfinite(r) & (r > tiny)
+        r_safe = jnp.where(full & r_ok, r, 1)
+
+        if not rank2:
+            Ab = A @ b
+            u = Ab - g * (jnp.dot(g, b) / r_safe)
+            u = jnp.where(at_i, 0, u)
+            s = c - jnp.dot(b, u)
+            ok_g = jnp.isfinite(s) & (s > tiny) & (r_ok | ~full)
+            ok = ok_in & ok_g
+            z = jnp.where(at_i, -1, u)
+            a1 = jnp.where(ok & full, -1 / r_safe, 0)
+            a2 = jnp.where(ok, 1 / jnp.where(ok, s, 1), 0)
+            A_new = A + a1 * jnp.outer(g, g) + a2 * jnp.outer(z, z)
+        else:
+            # Growth: block formula (a2 z zᵀ). Full: rank-2 replacement with d = b − k_old.
+            h = A @ (b - k_old)
+            u = jnp.where(at_i, 0, h)
+            s = c - jnp.dot(b, u)
+            gd = jnp.dot(g, b - k_old)
+            c00, c01, c11 = r, 1 + gd, jnp.dot(b - k_old, h)
+            det = c00 * c11 - c01 * c01
+            ok_grow = jnp.isfinite(s) & (s > tiny)
+            ok_rep = jnp.isfinite(det) & (jnp.abs(det) > tiny * tiny)
+            ok_g = jnp.where(full, ok_rep, ok_grow)
+            ok = ok_in & ok_g
+            det_safe = jnp.where(ok & full, det, 1)
+            s_safe = jnp.where(ok & ~full, s, 1)
+            # full:  A⁻¹ − (c11 g gᵀ − c01 (g hᵀ + h gᵀ) + c00 h hᵀ) / det
+            # grow:  A⁻¹ + z zᵀ / s, z = u − e_i  (g = 0 here)
+            q = jnp.where(full, h, jnp.where(at_i, -1, u))
+            a_gg = jnp.where(ok & full, -c11 / det_safe, 0)
+            a_gq = jnp.where(ok & full, c01 / det_safe, 0)
+            a_qq = jnp.where(ok, jnp.where(full, -c00 / det_safe, 1 / s_safe), 0)
+            A_new = A + a_gg * jnp.outer(g, g) + a_gq * (jnp.outer(g, q) + jnp.outer(q, g))
+            A_new = A_new + a_qq * jnp.outer(q, q)
+
+        stays = others
+        rowsum = jnp.where(stays, state.rowsum + b - k_old, 0)
+        rowsum = jnp.where(at_i, jnp.sum(b) + c, rowsum)
+        new_gp = dict(
+            X=jnp.where(at_i[:, None], dx[None, :], state.X),
+            Y=jnp.where(at_i[:, None], dp[None, :], state.Y),
+            mask=state.mask | at_i,
+            A_inv=A_new,
+            rowsum=rowsum,
+            t_in=jnp.where(at_i, state.n_updates, state.t_in),
+            count=jnp.where(full, state.count, state.count + 1).astype(jnp.int32),
+        )
+        old_gp = {k: getattr(state, k) for k in new_gp}
+        gp_part = _common.select_tree(ok, new_gp, old_gp)
+        gp_part["A_inv"] = A_new  # already gated by the zero coefficients (saves a pass)
+        mean_part = _common.select_tree(ok_in, (W, opt_state), (state.W, state.opt_state))
+        one = jnp.ones((), jnp.int32)
+        return state._replace(
+            **gp_part,
+            W=mean_part[0],
+            opt_state=mean_part[1],
+            n_updates=state.n_updates + jnp.where(ok_in, one, 0),
+            n_skipped=state.n_skipped + jnp.where(ok_in, 0, one),
+            n_guard=state.n_guard + jnp.where(ok_in & ~ok_g, one, 0),
+        )
+
+    def predict(state: FOGPRState, params: GPParams, dx_q):
+        """Posterior mean (p,) with the current W and latent variance () at δx_q (d,)."""
+        _common.check_params(params)
+        dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
+        k_star = jnp.where(state.mask, rbf_vector(state.X, dx_q, jnp.asarray(params.sigma_rbf, dt)), 0)
+        v = state.A_inv @ k_star
+        mean = state.W @ dx_q + v @ state.Y - state.W @ (v @ state.X)
+        var = jnp.maximum(1 - jnp.dot(k_star, v), 0)
+        return mean, var
+
+    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "fogpr", dt)
+
+
+def refactor(state: FOGPRState, params: GPParams) -> FOGPRState:
+    """Rebuild ``A_inv`` (and row sums) from the stored points by Cholesky, O(M³).
+
+    Use it to recover after guard events or to reset accumulated round-off. Empty slots stay
+    zero. Returns the state with new ``A_inv`` and ``rowsum``.
+    """
+    dt = state.A_inv.dtype
+    m = state.mask
+    K = rbf_gram(state.X, state.X, jnp.asarray(params.sigma_rbf, dt))
+    A = jnp.where(m[:, None] & m[None, :], K, 0)
+    A = A + jnp.diag(jnp.where(m, jnp.asarray(params.sigma_n, dt) ** 2, 0))
+    A_pad = A + jnp.diag(jnp.where(m, 0, 1).astype(dt))
+    L = jnp.linalg.cholesky(A_pad)
+    eye = jnp.eye(A.shape[0], dtype=dt)
+    A_inv = jax.scipy.linalg.cho_solve((L, True), eye)
+    A_inv = jnp.where(m[:, None] & m[None, :], A_inv, 0)
+    return state._replace(A_inv=A_inv, rowsum=jnp.sum(A, axis=1))
