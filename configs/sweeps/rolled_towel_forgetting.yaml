@@ -1,0 +1,9 @@
+# Forgetting policies and model kinds compared at the default sigma_RBF, eta (looped axes).
+base: ../rolled_towel.yaml
+name: rolled_towel_forgetting
+output: {dir: results/rolled_towel_forgetting}
+seeds: 16
+axes:
+  model.forgetting: [max_rowsum, oldest, random]
+  model.kind: [fogpr, standard_gpr, linear]
+  model.capacity: [100, 200, 300]

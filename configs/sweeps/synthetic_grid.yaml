@@ -1,0 +1,9 @@
+# Success rate and convergence time over sigma_RBF x eta for several capacities M (issue 6 study).
+base: ../synthetic.yaml
+name: synthetic_grid
+output: {dir: results/synthetic_grid}
+seeds: 8
+axes:
+  model.sigma_rbf: [0.3, 0.6, 0.9, 1.2]
+  controller.eta: [0.05, 0.1, 0.2, 0.4]
+  model.capacity: [100, 200, 300]

@@ -1,0 +1,111 @@
+"""A toy task for the experiment-engine tests: metrics are a known function of params and seed.
+
+Used by tests/test_sweep.py, test_results.py, test_report.py, test_cli.py, test_notebooks.py
+(and a subprocess with 4 fake CPU devices). Not a test module itself.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fogpr_jax.sweep import Task
+
+
+class ToyGP(NamedTuple):
+    sigma_rbf: float = 0.6
+    sigma_n: float = 1e-3
+    capacity: int = 100
+
+
+class ToyCtrl(NamedTuple):
+    eta: float = 0.5
+    max_speed: float = 0.01
+
+
+class ToyEnv(NamedTuple):
+    noise_std: float = 0.0
+
+
+class ToyParams(NamedTuple):
+    gp: ToyGP = ToyGP()
+    ctrl: ToyCtrl = ToyCtrl()
+    env: ToyEnv = ToyEnv()
+
+
+KIND_OFFSET = {"fogpr": 0.0, "standard_gpr": 0.05, "offline_gpr": 0.08, "linear": 0.1}
+THRESH = 0.2
+
+
+def toy_rollout(params: ToyParams, key, steps: int, offset: float):
+    """One rollout: final_error = (σ-0.6)² + (η-0.5)² + 1e-4 M + noise + 0.1 u + offset."""
+    u = jax.random.uniform(key, dtype=jnp.float64 if jax.config.read("jax_enable_x64") else None)
+    err = ((params.gp.sigma_rbf - 0.6) ** 2 + (params.ctrl.eta - 0.5) ** 2
+           + 1e-4 * params.gp.capacity + params.env.noise_std + 0.1 * u + offset)
+    success = err < THRESH
+    steps_to_converge = jnp.where(success, jnp.ceil(steps * err / THRESH), steps).astype(jnp.int32)
+    t = jnp.arange(steps)
+    trace = err + jnp.exp(-t / 5.0) * (1.0 + u)
+    return {"success": success, "final_error": err, "steps_to_converge": steps_to_converge,
+            "sim_failed": jnp.zeros((), bool), "error_trace": trace}
+
+
+def toy_reference(sigma_rbf, eta, capacity, noise_std, seed, steps, offset):
+    """numpy closed form of ``toy_rollout`` (u drawn from the same key, one at a time)."""
+    u = float(jax.random.uniform(jax.random.key(int(seed)), dtype=jnp.float64))
+    err = (sigma_rbf - 0.6) ** 2 + (eta - 0.5) ** 2 + 1e-4 * capacity + noise_std + 0.1 * u + offset
+    success = err < THRESH
+    stc = int(np.ceil(steps * err / THRESH)) if success else steps
+    trace = err + np.exp(-np.arange(steps) / 5.0) * (1.0 + u)
+    return {"success": success, "final_error": err, "steps_to_converge": stc, "error_trace": trace}
+
+
+class ToyBuilder:
+    """``build_fn`` for the toy task; counts builds and ``run`` calls, can fail on call N."""
+
+    def __init__(self, fail_on_call: int | None = None, traces: bool = True):
+        self.builds = []
+        self.calls = 0
+        self.traced = 0  # how many times a run program was traced (= compiled)
+        self.fail_on_call = fail_on_call
+        self.traces = traces
+
+    def __call__(self, structural: dict) -> Task:
+        self.builds.append(structural)
+        steps = int(structural["steps"])
+        offset = KIND_OFFSET[structural["model"]["kind"]]
+        traces = self.traces
+
+        @jax.jit
+        def run_batch(params, keys):
+            self.traced += 1  # runs at trace time only
+            out = jax.vmap(lambda p, k: toy_rollout(p, k, steps, offset))(params, keys)
+            if not traces:
+                out.pop("error_trace")
+            return out
+
+        def run(params, keys):
+            self.calls += 1
+            if self.fail_on_call is not None and self.calls == self.fail_on_call:
+                raise KeyboardInterrupt("simulated kill")
+            return run_batch(params, keys)
+
+        return Task(ToyParams(), run)
+
+
+def toy_config(**over) -> dict:
+    cfg = {
+        "task": "synthetic",
+        "steps": 12,
+        "seeds": 3,
+        "chunk_size": 5,
+        "model": {"kind": "fogpr", "max_capacity": 300, "capacity": 200},
+        "controller": {"max_speed": 0.02},
+        "axes": {"model.sigma_rbf": [0.3, 0.6, 0.9], "controller.eta": [0.25, 0.5],
+                 "model.kind": ["fogpr", "linear"]},
+    }
+    cfg.update(over)
+    return cfg
