@@ -125,7 +125,8 @@ class Field:
     Args:
       type: ``int``, ``float``, ``str``, ``bool`` or ``dict`` (a free mapping passed as is).
       default: value when the config omits the key (``None``: optional).
-      choices: allowed values (``str`` fields); ``None`` allows any.
+      choices: allowed values, or ``"module:NAME"`` of a registry (dict keys / tuple) read
+        lazily from the layer that defines them; ``None`` allows any.
       lo, hi: inclusive bounds for ``int``/``float`` fields.
       doc: one line shown in errors.
       axis: whether the key may be a sweep axis (looped).
@@ -133,7 +134,7 @@ class Field:
 
     type: type
     default: Any = None
-    choices: tuple | None = None
+    choices: tuple | str | None = None
     lo: float | None = None
     hi: float | None = None
     doc: str = ""
@@ -197,11 +198,14 @@ def register_section(section: Section) -> None:
     SECTIONS[section.name] = section
 
 
+# Choices given as "module:NAME" are read from the layer's own registry (the keys of a dict).
 register_section(Section("model", "gp", {
-    "kind": Field(str, "fogpr", choices=("fogpr", "standard_gpr", "offline_gpr", "linear")),
+    "kind": Field(str, "fogpr", choices="fogpr_jax.gp:KINDS", doc="model (fogpr_jax.gp.KINDS)"),
     "max_capacity": Field(int, 300, lo=1, doc="static buffer size M_max (shapes)"),
-    "forgetting": Field(str, "max_rowsum", choices=("max_rowsum", "oldest", "random", "none")),
-    "replacement": Field(str, "inplace", doc="how a forgotten entry is replaced"),
+    "forgetting": Field(str, "max_rowsum", choices="fogpr_jax.gp:FORGETTING",
+                        doc="FO-GPR forgetting policy (fogpr_jax.gp.FORGETTING)"),
+    "replacement": Field(str, "stable", choices="fogpr_jax.gp:REPLACEMENTS",
+                         doc="how FO-GPR replaces a forgotten entry in A_inv"),
     "dtype": Field(str, "float64", choices=("float64", "float32")),
 }, params_class="fogpr_jax.gp:GPParams"))
 register_section(Section("controller", "ctrl", {}, params_class="fogpr_jax.control:ControlParams"))
@@ -249,9 +253,11 @@ for _k in ("model.sigma_rbf", "model.sigma_n", "model.signal_std", "controller.e
            "controller.max_speed"):
     register_constraint(_k, positive)
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",
-           "env.noise_std", "model.lr", "model.learning_rate"):
+           "env.noise_std", "model.mean_lr", "model.linear_lr", "model.linear_eps"):
     register_constraint(_k, nonnegative)
 register_constraint("env.dropout_prob", probability)
+register_constraint("model.learn_until", lambda v, _s: None if v >= -1 else
+                    f"must be >= -1 (-1: never stop learning), got {v}")
 register_constraint("model.capacity", positive)
 register_constraint("model.capacity", at_most_key("model.max_capacity"))
 
@@ -390,9 +396,8 @@ def _structural_field(key: str) -> Field | None:
 def _params_class_fields(section: Section) -> tuple[str, ...] | None:
     if not section.params_class:
         return None
-    mod, _, name = section.params_class.partition(":")
     try:
-        cls = getattr(importlib.import_module(mod), name)
+        cls = _import(section.params_class)
     except (ImportError, AttributeError):
         return None  # the layer is not written yet: checked against the task's params instead
     return tuple(getattr(cls, "_fields", ()))
@@ -413,6 +418,20 @@ def _unknown(key: str, extra: Sequence[str] = ()) -> ConfigError:
     close = difflib.get_close_matches(key, cands, n=1, cutoff=0.6)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return ConfigError(key, f"unknown config key{hint}")
+
+
+def _import(ref: str):
+    mod, _, name = ref.partition(":")
+    return getattr(importlib.import_module(mod), name)
+
+
+def _choices(f: Field) -> tuple | None:
+    if f.choices is None or not isinstance(f.choices, str):
+        return f.choices
+    try:
+        return tuple(_import(f.choices))
+    except (ImportError, AttributeError):
+        return None  # that layer is not installed/written: its own constructor checks the value
 
 
 def _check_structural(key: str, f: Field, v: Any) -> Any:
@@ -444,10 +463,11 @@ def _check_structural(key: str, f: Field, v: Any) -> Any:
     if not ok:
         raise ConfigError(key, f"must be {t.__name__}, got {type(v).__name__} {v!r}"
                           + (f" ({f.doc})" if f.doc else ""))
-    if f.choices is not None and v not in f.choices:
-        close = difflib.get_close_matches(str(v), [str(c) for c in f.choices], n=1)
+    choices = _choices(f)
+    if choices is not None and v not in choices:
+        close = difflib.get_close_matches(str(v), [str(c) for c in choices], n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(key, f"must be one of {list(f.choices)}, got {v!r}{hint}")
+        raise ConfigError(key, f"must be one of {list(choices)}, got {v!r}{hint}")
     if f.lo is not None and v < f.lo:
         raise ConfigError(key, f"must be >= {f.lo}, got {v}")
     if f.hi is not None and v > f.hi:

@@ -107,6 +107,9 @@ def test_unknown_key_error_names_the_key_and_suggests_the_closest():
     ({"axes": {"controller.eta": 0.5}}, "axes.controller.eta", "non-empty list"),
     ({"axes": {"seeds": [1, 2]}}, "axes.seeds", "cannot be swept"),
     ({"backend": "cuda"}, "backend", "one of"),
+    ({"model": {"forgetting": "random"}}, "model.forgetting", "max_rowsum"),
+    ({"model": {"replacement": "swap"}}, "model.replacement", "one of"),
+    ({"model": {"sigma_rbff": 0.3}}, "model.sigma_rbff", "did you mean 'model.sigma_rbf'"),
     ({"env": {"overrides": 3}}, "env.overrides", "must be dict"),
 ])
 def test_bad_values_get_an_error_naming_the_key(cfg, key, words):

@@ -4,6 +4,6 @@ name: rolled_towel_forgetting
 output: {dir: results/rolled_towel_forgetting}
 seeds: 16
 axes:
-  model.forgetting: [max_rowsum, oldest, random]
+  model.forgetting: [max_rowsum, oldest, min_contribution]
   model.kind: [fogpr, standard_gpr, linear]
   model.capacity: [100, 200, 300]
