@@ -1,0 +1,108 @@
+"""Reports (fogpr_jax/report.py) on a small toy sweep, checked against the toy's closed form."""
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from fogpr_jax import report as RP
+from fogpr_jax.sweep import run_sweep
+
+from toy_task import KIND_OFFSET, ToyBuilder, toy_config, toy_reference
+
+SIGMAS, ETAS, CAPS, SEEDS, STEPS = (0.3, 0.6, 0.9), (0.25, 0.5), (100, 200), (0, 1, 2), 12
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    cfg = toy_config()
+    cfg["axes"]["model.capacity"] = list(CAPS)
+    out = tmp_path_factory.mktemp("rep") / "r"
+    run_sweep(cfg, ToyBuilder(), out, progress=False)
+    return out
+
+
+def _ref(kind, s, e, m):
+    return [toy_reference(s, e, m, 0.0, sd, STEPS, KIND_OFFSET[kind]) for sd in SEEDS]
+
+
+def test_grid_holds_success_rate_and_convergence_time_per_cell(sweep_dir):
+    data, _ = RP.load(sweep_dir)
+    where = {"model.kind": "fogpr", "model.capacity": 200}
+    xs, ys, Z = RP.grid(data, "model.sigma_rbf", "controller.eta", "success", where)
+    _, _, T = RP.grid(data, "model.sigma_rbf", "controller.eta", RP.CONV, where)
+    assert xs == list(SIGMAS) and ys == list(ETAS)
+    for j, e in enumerate(ETAS):
+        for i, s in enumerate(SIGMAS):
+            refs = _ref("fogpr", s, e, 200)
+            assert Z[j, i] == pytest.approx(np.mean([r["success"] for r in refs]))
+            ok = [r["steps_to_converge"] for r in refs if r["success"]]
+            if ok:
+                assert T[j, i] == pytest.approx(np.mean(ok))
+            else:
+                assert np.isnan(T[j, i])
+    assert 0 < np.nanmean(Z) < 1
+
+
+def test_summarize_groups_and_averages_like_numpy(sweep_dir):
+    data, _ = RP.load(sweep_dir)
+    rows = RP.summarize(data, ["model.kind", "model.capacity"], ["final_error", "success"])
+    assert [(r["model.kind"], r["model.capacity"]) for r in rows] == [
+        ("fogpr", 100), ("fogpr", 200), ("linear", 100), ("linear", 200)]
+    for r in rows:
+        refs = [x for s in SIGMAS for e in ETAS
+                for x in _ref(r["model.kind"], s, e, r["model.capacity"])]
+        assert r["n"] == len(refs) == 18
+        assert r["final_error"] == pytest.approx(np.mean([x["final_error"] for x in refs]), rel=1e-12)
+        assert r["success"] == pytest.approx(np.mean([x["success"] for x in refs]))
+
+
+def test_markdown_table_lists_every_row_and_formats_numbers():
+    md = RP.markdown_table([{"a": 1, "b": 0.123456}, {"a": 2, "b": float("nan")}])
+    lines = md.strip().splitlines()
+    assert lines[0] == "| a | b |" and lines[1] == "|---|---|"
+    assert lines[2] == "| 1 | 0.1235 |" and lines[3] == "| 2 | nan |"
+
+
+def test_heatmap_figure_draws_the_grid_of_each_facet(sweep_dir):
+    data, _ = RP.load(sweep_dir)
+    fig = RP.heatmap_figure(data, "model.sigma_rbf", "controller.eta", "success",
+                            facet="model.capacity", where={"model.kind": "linear"})
+    panels = [ax for ax in fig.axes if ax.images]
+    assert len(panels) == 2
+    for ax, m in zip(panels, CAPS):
+        _, _, Z = RP.grid(data, "model.sigma_rbf", "controller.eta", "success",
+                          {"model.kind": "linear", "model.capacity": m})
+        np.testing.assert_array_equal(np.asarray(ax.images[0].get_array()), Z)
+        assert ax.get_title() == f"M = {m}"
+
+
+def test_curves_figure_plots_the_mean_trace_per_group(sweep_dir):
+    data, _ = RP.load(sweep_dir)
+    fig = RP.curves_figure(data, "error_trace", by="model.kind")
+    lines = fig.axes[0].get_lines()
+    for line, kind in zip(lines, ("fogpr", "linear")):
+        ref = np.mean([x["error_trace"] for s in SIGMAS for e in ETAS for m in CAPS
+                       for x in _ref(kind, s, e, m)], axis=0)
+        np.testing.assert_allclose(line.get_ydata(), ref, rtol=1e-12)
+
+
+def test_write_report_writes_markdown_and_pngs_of_the_sweep(sweep_dir, tmp_path):
+    files = RP.write_report(sweep_dir, tmp_path / "rep")
+    names = sorted(p.name for p in files.figures)
+    assert names == sorted(["heatmap_success_kind-fogpr.png", "heatmap_conv_steps_kind-fogpr.png",
+                            "heatmap_success_kind-linear.png", "heatmap_conv_steps_kind-linear.png",
+                            "curves_error_trace.png"])
+    for p in files.figures:
+        img = mpimg.imread(p)
+        assert img.ndim == 3 and img.shape[0] > 100 and img.std() > 0.01  # a drawn picture
+        assert f"]({p.name})" in files.markdown.read_text()
+    md = files.markdown.read_text()
+    rows = [l for l in md.splitlines() if l.startswith("| fogpr") or l.startswith("| linear")]
+    assert len(rows) == 2 * len(SIGMAS) * len(ETAS) * len(CAPS)
+    # the row for (fogpr, 0.6, 0.5, 100): success rate from the closed form
+    row = next(l for l in rows if l.startswith("| fogpr | 0.6 | 0.5 | 100 |"))
+    cols = [c.strip() for c in md.splitlines()[[i for i, l in enumerate(md.splitlines())
+                                                 if l.startswith("| model.kind")][0]].split("|")]
+    vals = [c.strip() for c in row.split("|")]
+    ref = np.mean([x["success"] for x in _ref("fogpr", 0.6, 0.5, 100)])
+    assert float(vals[cols.index("success")]) == pytest.approx(ref, abs=1e-3)
