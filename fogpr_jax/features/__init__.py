@@ -1,0 +1,35 @@
+"""Feature extraction x = C(p^f) from feedback points (paper §V): pure, jittable, vmappable."""
+
+from fogpr_jax.features.fpfh import centroid_normal, darboux_angles, extended_fpfh, histogram
+from fogpr_jax.features.geometry import (
+    Neighbourhood,
+    centroid,
+    covariance_at,
+    neighbourhood_covariance,
+    normals,
+    pair_distance,
+    positions,
+    surface_variation,
+    surface_variation_at,
+    valid_points,
+)
+from fogpr_jax.features.specs import (
+    Centroid,
+    ExtendedFPFH,
+    FeatureSpec,
+    PairDistance,
+    Positions,
+    SurfaceVariation,
+    compute,
+    make_spec,
+    register_spec,
+    spec_names,
+)
+
+__all__ = [
+    "Neighbourhood", "centroid", "covariance_at", "neighbourhood_covariance", "normals",
+    "pair_distance", "positions", "surface_variation", "surface_variation_at", "valid_points",
+    "centroid_normal", "darboux_angles", "extended_fpfh", "histogram",
+    "Centroid", "ExtendedFPFH", "FeatureSpec", "PairDistance", "Positions", "SurfaceVariation",
+    "compute", "make_spec", "register_spec", "spec_names",
+]

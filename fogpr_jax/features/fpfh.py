@@ -1,0 +1,121 @@
+r"""Extended FPFH: the local (135-bin) part of the Viewpoint Feature Histogram (Rusu et al. 2010).
+
+For every valid point i with normal n_i, against the centroid p_c and its normal n_c (the mean of
+the oriented point normals, as in VFH; the cloud's PCA normal if that mean vanishes):
+
+.. math::
+    e_i = \frac{p_i − p_c}{‖p_i − p_c‖},\ u = n_c,\ v = e_i × u,\ w = u × v,\\
+    \cos α = v·n_i,\quad \cos φ = u·e_i,\quad θ = \operatorname{atan2}(w·n_i,\ u·n_i).
+
+v is used as written in the paper (not renormalised), so the angles stay continuous where e_i ∥ u.
+cos α and cos φ are binned over [−1, 1], θ over [−π, π); each into ``bins`` bins, each block
+normalised to sum 1 over the contributing points → a 3·bins vector (135-D for 45 bins).
+
+Hard bins jump when a point crosses a bin edge. The soft variant spreads each value linearly over
+the two nearest bin centres (θ wraps around), so the histogram is a continuous, piecewise-linear
+function of the points: better for the GP, which learns from feature velocities δx.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from fogpr_jax.features.geometry import Neighbourhood, centroid, normals, valid_points
+
+__all__ = ["darboux_angles", "histogram", "extended_fpfh", "centroid_normal"]
+
+_RANGES = ((-1.0, 1.0, False), (-1.0, 1.0, False), (-jnp.pi, jnp.pi, True))
+
+
+def centroid_normal(n, ok, p, v, viewpoint):
+    """n_c: normalised mean of the valid oriented normals, else the cloud's PCA normal.
+
+    Args:
+      n: (N, 3) normals. ok: (N,) normal valid. p: (N, 3) points. v: (N,) point valid.
+      viewpoint: (3,).
+    Returns:
+      (n_c (3,), valid ()).
+    """
+    dt = p.dtype
+    mean = jnp.sum(jnp.where(ok[:, None], n, 0.0), 0)
+    norm = jnp.sqrt(jnp.sum(mean**2))
+    eps = jnp.sqrt(jnp.finfo(dt).eps)
+    c, _ = centroid(p, v)
+    d = jnp.where(v[:, None], p - c, 0.0)
+    _, vec = jnp.linalg.eigh(d.T @ d)
+    pca = vec[:, 0]
+    pca = jnp.where(jnp.dot(pca, viewpoint - c) < 0, -pca, pca)
+    big = norm > eps * jnp.maximum(jnp.sum(ok), 1)
+    nc = jnp.where(big, mean / jnp.where(big, norm, 1.0), pca)
+    return nc, (jnp.sum(ok) >= 1)
+
+
+def darboux_angles(points, normals_, ok, p_c, n_c):
+    """(cos α, cos φ, θ) of every point against (p_c, n_c).
+
+    Args:
+      points: (N, 3). normals_: (N, 3) unit. ok: (N,) use this point. p_c, n_c: (3,).
+    Returns:
+      (cos_alpha (N,), cos_phi (N,), theta (N,), ok (N,): ok and p_i ≠ p_c); zeros where not ok.
+    """
+    d = points - p_c
+    r2 = jnp.sum(d * d, -1)
+    ok = ok & (r2 > jnp.finfo(points.dtype).tiny)
+    e = d / jnp.sqrt(jnp.where(ok, r2, 1.0))[:, None]
+    u = jnp.broadcast_to(n_c, e.shape)
+    v = jnp.cross(e, u)
+    w = jnp.cross(u, v)
+    cos_a = jnp.sum(v * normals_, -1)
+    cos_p = jnp.sum(u * e, -1)
+    theta = jnp.arctan2(jnp.sum(w * normals_, -1), jnp.sum(u * normals_, -1))
+    z = jnp.zeros_like(cos_a)
+    return jnp.where(ok, cos_a, z), jnp.where(ok, cos_p, z), jnp.where(ok, theta, z), ok
+
+
+def histogram(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic: bool = False):
+    """Normalised histogram of ``values`` over [lo, hi) with ``bins`` bins (dense, no scatter).
+
+    Soft: weight ``max(0, 1 − |t − b|)`` for bin centre b in bin coordinates t (θ: circular
+    distance), each value's weights summing to 1. Hard: one-hot of ``floor(t)`` clipped.
+    Returns:
+      (bins,) summing to 1 when any value is ok, else zeros.
+    """
+    dt = values.dtype
+    t = (values - lo) / (hi - lo) * bins
+    b = jnp.arange(bins, dtype=dt)
+    if soft:
+        t = t - 0.5  # bin centres at integers 0..bins-1
+        if periodic:
+            t = jnp.mod(t, bins)
+            dist = jnp.abs(t[:, None] - b)
+            dist = jnp.minimum(dist, bins - dist)
+        else:
+            dist = jnp.abs(jnp.clip(t, 0.0, bins - 1.0)[:, None] - b)
+        wts = jnp.maximum(0.0, 1.0 - dist)
+    else:
+        if periodic:
+            t = jnp.mod(t, bins)
+        idx = jnp.clip(jnp.floor(t), 0, bins - 1)
+        wts = (idx[:, None] == b).astype(dt)
+    h = jnp.sum(jnp.where(ok[:, None], wts, 0.0), 0)
+    return h / jnp.maximum(jnp.sum(ok), 1).astype(dt)
+
+
+def extended_fpfh(points, mask, bins: int = 45, soft: bool = True,
+                  nb: Neighbourhood = Neighbourhood(), viewpoint=(0.0, 0.0, 10.0)):
+    """Extended FPFH histogram of a point set (see the module docstring).
+
+    Args:
+      points: (N, 3). mask: (N,) bool. bins: bins per angle (static). soft: soft binning.
+      nb: neighbourhood for the PCA normals. viewpoint: (3,) normals face it.
+    Returns:
+      (h (3·bins,), valid: some point has a valid normal and p_i ≠ p_c).
+    """
+    p, v = valid_points(points, mask)
+    vp = jnp.asarray(viewpoint, p.dtype)
+    n, ok = normals(p, v, nb, vp)
+    c, _ = centroid(p, v)
+    n_c, nc_ok = centroid_normal(n, ok, p, v, vp)
+    ca, cp, th, use = darboux_angles(p, n, ok, c, n_c)
+    hs = [histogram(x, use, lo, hi, bins, soft, per) for x, (lo, hi, per) in zip((ca, cp, th), _RANGES)]
+    return jnp.concatenate(hs), nc_ok & jnp.any(use)

@@ -1,0 +1,272 @@
+"""Feature specs: data that names a task's feature vector x = C(p^f), and ``compute``.
+
+A :class:`FeatureSpec` is a frozen, hashable dataclass (a valid ``jit`` static argument) holding a
+tuple of terms; ``compute`` concatenates the terms' values and ANDs their validity flags. The
+numeric settings of a term (radius, viewpoint) live in the spec rather than a params pytree on
+purpose: they define the task's feature, configs name them, and no sweep varies them.
+
+Registry (``make_spec(name, **overrides)``):
+
+=================  ==========================================  ====
+``rolled_towel``   [centroid, distance of ``pair``]            4-D
+``plastic_sheet``  [centroid, surface variation at ``point``]  4-D
+``peg_in_hole``    [positions of ``points`` (two indices)]     6-D
+``towel_folding``  extended FPFH, 3 × ``bins`` (45)            135-D
+=================  ==========================================  ====
+
+Indices index into the feedback point set passed to ``compute`` (negative from the end).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Mapping
+
+import jax
+import jax.numpy as jnp
+
+from fogpr_jax.features import fpfh as _fpfh
+from fogpr_jax.features import geometry as _geo
+from fogpr_jax.features.geometry import Neighbourhood
+
+__all__ = [
+    "Centroid",
+    "Positions",
+    "PairDistance",
+    "SurfaceVariation",
+    "ExtendedFPFH",
+    "FeatureSpec",
+    "compute",
+    "make_spec",
+    "register_spec",
+    "spec_names",
+]
+
+
+def _ints(xs, what):
+    try:
+        out = tuple(int(i) for i in xs)
+    except TypeError:
+        raise TypeError(f"{what} must be a sequence of point indices, got {xs!r}") from None
+    return out
+
+
+def _as_nb(nb) -> Neighbourhood:
+    if isinstance(nb, Neighbourhood):
+        return nb
+    if isinstance(nb, Mapping):
+        return Neighbourhood(**nb)
+    raise TypeError(f"neighbourhood must be a Neighbourhood or a dict of its fields, got {nb!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Centroid:
+    """Centroid of the valid points (3-D)."""
+
+    @property
+    def dim(self) -> int:
+        return 3
+
+    def __call__(self, points, mask):
+        return _geo.centroid(points, mask)
+
+
+@dataclasses.dataclass(frozen=True)
+class Positions:
+    """Stacked positions of ``indices`` (3K-D)."""
+
+    indices: tuple = (0, -1)
+
+    def __post_init__(self):
+        object.__setattr__(self, "indices", _ints(self.indices, "Positions.indices"))
+        if not self.indices:
+            raise ValueError("Positions.indices must name at least one point")
+
+    @property
+    def dim(self) -> int:
+        return 3 * len(self.indices)
+
+    def __call__(self, points, mask):
+        return _geo.positions(points, mask, self.indices)
+
+
+@dataclasses.dataclass(frozen=True)
+class PairDistance:
+    """Distance between the two points of ``pair`` (1-D)."""
+
+    pair: tuple = (0, -1)
+
+    def __post_init__(self):
+        object.__setattr__(self, "pair", _ints(self.pair, "PairDistance.pair"))
+        if len(self.pair) != 2:
+            raise ValueError(f"PairDistance.pair must hold two point indices, got {self.pair}")
+
+    @property
+    def dim(self) -> int:
+        return 1
+
+    def __call__(self, points, mask):
+        d, ok = _geo.pair_distance(points, mask, self.pair)
+        return d[None], ok
+
+
+@dataclasses.dataclass(frozen=True)
+class SurfaceVariation:
+    """Surface variation σ = λ0/(λ0+λ1+λ2) around point ``index`` (1-D)."""
+
+    index: int = 0
+    neighbourhood: Neighbourhood = Neighbourhood()
+
+    def __post_init__(self):
+        object.__setattr__(self, "index", int(self.index))
+        object.__setattr__(self, "neighbourhood", _as_nb(self.neighbourhood))
+
+    @property
+    def dim(self) -> int:
+        return 1
+
+    def __call__(self, points, mask):
+        s, ok = _geo.surface_variation_at(points, mask, self.index, self.neighbourhood)
+        return s[None], ok
+
+
+@dataclasses.dataclass(frozen=True)
+class ExtendedFPFH:
+    """Extended FPFH histogram, 3 × ``bins``-D (soft or hard bins)."""
+
+    bins: int = 45
+    soft: bool = True
+    neighbourhood: Neighbourhood = Neighbourhood()
+    viewpoint: tuple = (0.0, 0.0, 10.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "bins", int(self.bins))
+        object.__setattr__(self, "soft", bool(self.soft))
+        object.__setattr__(self, "neighbourhood", _as_nb(self.neighbourhood))
+        vp = tuple(float(a) for a in self.viewpoint)
+        if len(vp) != 3:
+            raise ValueError(f"ExtendedFPFH.viewpoint must be (x, y, z), got {self.viewpoint}")
+        object.__setattr__(self, "viewpoint", vp)
+        if self.bins < 1:
+            raise ValueError(f"ExtendedFPFH.bins must be >= 1, got {self.bins}")
+
+    @property
+    def dim(self) -> int:
+        return 3 * self.bins
+
+    def __call__(self, points, mask):
+        return _fpfh.extended_fpfh(points, mask, self.bins, self.soft, self.neighbourhood, self.viewpoint)
+
+
+_TERMS = (Centroid, Positions, PairDistance, SurfaceVariation, ExtendedFPFH)
+
+
+@dataclasses.dataclass(frozen=True)
+class FeatureSpec:
+    """A task's feature vector: ``x = [term_1(p); term_2(p); …]`` (hashable, jit-static).
+
+    Attributes:
+      name: registry or user name. terms: tuple of term objects (Centroid, Positions, …).
+    """
+
+    name: str
+    terms: tuple
+
+    def __post_init__(self):
+        terms = tuple(self.terms)
+        for t in terms:
+            if not isinstance(t, _TERMS):
+                raise TypeError(f"FeatureSpec terms must be one of {[c.__name__ for c in _TERMS]}, got {t!r}")
+        if not terms:
+            raise ValueError("FeatureSpec needs at least one term")
+        object.__setattr__(self, "terms", terms)
+
+    @property
+    def dim(self) -> int:
+        return sum(t.dim for t in self.terms)
+
+
+def _compute_one(spec: FeatureSpec, points, mask):
+    xs, oks = zip(*(t(points, mask) for t in spec.terms))
+    x = jnp.concatenate([jnp.asarray(a, points.dtype).reshape(-1) for a in xs])
+    return x, jnp.all(jnp.stack([jnp.asarray(o) for o in oks]))
+
+
+def compute(spec: FeatureSpec, points, mask):
+    """Feature vector of one feedback point set (or a batch, over leading axes).
+
+    Args:
+      spec: FeatureSpec (static under jit: ``jax.jit(compute, static_argnums=0)``).
+      points: (..., N, 3) float32/float64; NaN/inf rows count as lost.
+      mask: (..., N) bool, True where the point was tracked.
+    Returns:
+      (x (..., spec.dim) in points' dtype, valid (...) bool). Never NaN: an uncomputable term
+      gives zeros and valid = False.
+    """
+    if not isinstance(spec, FeatureSpec):
+        raise TypeError(f"spec must be a FeatureSpec (features.make_spec(name)), got {type(spec).__name__}")
+    points, mask = _geo.check_points(points, mask, leading_ok=True)
+    fn = lambda p, m: _compute_one(spec, p, m)  # noqa: E731
+    for _ in range(points.ndim - 2):
+        fn = jax.vmap(fn)
+    return fn(points, mask)
+
+
+# ----------------------------------------------------------------------------------------------
+# Registry
+
+
+def _rolled_towel(pair=(0, -1)):
+    return FeatureSpec("rolled_towel", (Centroid(), PairDistance(pair)))
+
+
+def _plastic_sheet(point=0, neighbourhood=Neighbourhood("knn", k=10)):
+    return FeatureSpec("plastic_sheet", (Centroid(), SurfaceVariation(point, neighbourhood)))
+
+
+def _peg_in_hole(points=(0, -1)):
+    if len(tuple(points)) != 2:
+        raise ValueError(f"peg_in_hole tracks two points, got points={points}")
+    return FeatureSpec("peg_in_hole", (Positions(points),))
+
+
+def _towel_folding(bins=45, soft=True, neighbourhood=Neighbourhood("adaptive", radius=5.0),
+                   viewpoint=(0.0, 0.0, 10.0)):
+    return FeatureSpec("towel_folding", (ExtendedFPFH(bins, soft, neighbourhood, viewpoint),))
+
+
+_REGISTRY: dict[str, Callable[..., FeatureSpec]] = {
+    "rolled_towel": _rolled_towel,
+    "plastic_sheet": _plastic_sheet,
+    "peg_in_hole": _peg_in_hole,
+    "towel_folding": _towel_folding,
+}
+
+
+def spec_names() -> tuple[str, ...]:
+    """Registered spec names."""
+    return tuple(_REGISTRY)
+
+
+def register_spec(name: str, factory: Callable[..., FeatureSpec]) -> None:
+    """Register ``factory(**overrides) -> FeatureSpec`` under ``name`` (a new task)."""
+    if name in _REGISTRY:
+        raise ValueError(f"feature spec {name!r} is already registered")
+    _REGISTRY[name] = factory
+
+
+def make_spec(name: str, **overrides: Any) -> FeatureSpec:
+    """The registered spec ``name`` with keyword overrides (e.g. ``pair=(0, -1)``).
+
+    Raises:
+      ValueError for an unknown name; TypeError for an unknown override.
+    """
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown feature spec {name!r}; registered: {', '.join(_REGISTRY)}")
+    try:
+        return _REGISTRY[name](**overrides)
+    except TypeError as e:
+        import inspect
+
+        allowed = ", ".join(inspect.signature(_REGISTRY[name]).parameters)
+        raise TypeError(f"make_spec({name!r}): {e}; allowed overrides: {allowed}") from None
