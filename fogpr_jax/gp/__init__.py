@@ -7,11 +7,11 @@ from fogpr_jax.gp.forgetting import FORGETTING, max_rowsum, min_contribution, ol
 from fogpr_jax.gp.kernels import rbf, rbf_gram, rbf_vector
 from fogpr_jax.gp.linear import LinearState, linear
 from fogpr_jax.gp.offline import offline
-from fogpr_jax.gp.params import GPParams
+from fogpr_jax.gp.params import GPParams, batch_params
 from fogpr_jax.gp.registry import KINDS, make
 
 __all__ = [
-    "Model", "GPParams", "make", "KINDS",
+    "Model", "GPParams", "batch_params", "make", "KINDS",
     "fogpr", "FOGPRState", "refactor", "REPLACEMENTS",
     "standard_gpr", "ExactGPState", "linear", "LinearState", "offline",
     "FORGETTING", "max_rowsum", "oldest", "min_contribution",

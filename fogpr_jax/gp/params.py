@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["GPParams"]
+__all__ = ["GPParams", "batch_params"]
 
 
 class GPParams(NamedTuple):
@@ -32,3 +32,29 @@ class GPParams(NamedTuple):
     learn_until: int = -1
     linear_lr: float = 0.1
     linear_eps: float = 1e-6
+
+
+def batch_params(params: GPParams) -> GPParams:
+    """Broadcast every field to the batch size B of the fields given as (B,) arrays.
+
+    ``batch_params(GPParams(sigma_rbf=jnp.array([0.4, 0.6])))`` gives a GPParams whose fields
+    are all (2,), ready for ``jax.vmap(f, in_axes=(..., 0))``.
+
+    Raises:
+      ValueError: if the batched fields disagree on B or are not 1-D.
+    """
+    import jax.numpy as jnp  # local: this module stays importable without touching JAX state
+
+    sizes = {}
+    for name, v in zip(GPParams._fields, params):
+        shape = jnp.shape(v)
+        if len(shape) > 1:
+            raise ValueError(f"GPParams.{name} must be a scalar or a (B,) array, got shape {shape}")
+        if len(shape) == 1:
+            sizes[name] = shape[0]
+    if len(set(sizes.values())) > 1:
+        raise ValueError(f"GPParams batch sizes disagree: {sizes}; give every batched field length B")
+    if not sizes:
+        raise ValueError("batch_params needs at least one (B,) field")
+    B = next(iter(sizes.values()))
+    return GPParams(*(jnp.broadcast_to(jnp.asarray(v), (B,)) for v in params))

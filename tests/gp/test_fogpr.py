@@ -126,6 +126,8 @@ def test_vmap_over_params_equals_separate_runs_without_recompiling(stream):
             gp.GPParams(sigma_rbf=0.6, sigma_n=1e-2, capacity=20),
             gp.GPParams(sigma_rbf=1.0, sigma_n=1e-3, capacity=33)]
     batch = jax.tree_util.tree_map(lambda *a: jnp.asarray(a), *rows)
+    assert jax.tree_util.tree_all(jax.tree_util.tree_map(
+        lambda a, b: bool(jnp.all(a == b)), gp.batch_params(batch), batch))
     states = jax.vmap(model.init)(batch)
     states = jax.vmap(run, in_axes=(0, 0, None, None))(states, batch, X, Y)
     xq = X[-1] + 0.05

@@ -1,0 +1,31 @@
+"""Offline GPR stops learning after params.learn_until updates (and -1 never stops)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fogpr_jax import gp
+
+
+def test_offline_model_freezes_after_learn_until_updates(stream):
+    base = gp.fogpr(max_capacity=20, dim_x=6, dim_y=6)
+    model = gp.offline(base)
+    assert model.name == "offline_fogpr"
+    X, Y = stream(40, step=0.2)
+
+    def run(params, n):
+        return jax.lax.scan(lambda s, xy: (model.update(s, params, *xy), None), model.init(params),
+                            (X[:n], Y[:n]))[0]
+
+    run = jax.jit(run, static_argnums=1)
+    p = gp.GPParams(learn_until=12)
+    frozen, at12 = run(p, 40), run(p, 12)
+    for a, b in zip(jax.tree_util.tree_leaves(frozen), jax.tree_util.tree_leaves(at12)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert int(frozen.count) == 12
+    online = run(gp.GPParams(learn_until=-1), 40)
+    assert int(online.count) == 20 and int(online.n_updates) == 40
+    # learn_until vmaps: one compile for a sweep over the stopping step
+    batch = gp.batch_params(gp.GPParams(learn_until=jnp.array([5, 12, -1])))
+    counts = jax.vmap(lambda p: run(p, 40).n_updates)(batch)
+    np.testing.assert_array_equal(np.asarray(counts), [5, 12, 40])
