@@ -31,6 +31,8 @@ __all__ = [
     "heatmap_figure",
     "curves_figure",
     "write_report",
+    "plot_axes",
+    "combinations",
     "CONV",
 ]
 
@@ -246,6 +248,26 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def plot_axes(manifest: Mapping, x: str = "model.sigma_rbf", y: str = "controller.eta",
+              facet: str = "model.capacity") -> tuple[str | None, str | None, str | None, list[str]]:
+    """``(x, y, facet, rest)`` for a sweep's heatmaps: the wanted keys where they are axes,
+    else the sweep's first numeric axes; ``rest`` are the other axes (one figure per value)."""
+    axes = list(manifest["axis_keys"])
+    num = list(manifest["numeric_axes"])
+    if x not in axes:
+        x = num[0] if num else (axes[0] if axes else None)
+    if y not in axes or y == x:
+        y = next((k for k in num + axes if k != x), None)
+    if facet not in axes or facet in (x, y):
+        facet = None
+    return x, y, facet, [k for k in axes if k not in (x, y, facet)]
+
+
+def combinations(data: Mapping[str, np.ndarray], keys: Sequence[str]) -> list[dict[str, Any]]:
+    """Every combination of the values of ``keys`` present in ``data`` (``[{}]`` for no keys)."""
+    return [dict(zip(keys, vals)) for vals in itertools.product(*(_uniques(data[k]) for k in keys))]
+
+
 def write_report(results_dir: str | Path, out_dir: str | Path | None = None,
                  x: str = "model.sigma_rbf", y: str = "controller.eta",
                  facet: str = "model.capacity") -> ReportFiles:
@@ -262,14 +284,7 @@ def write_report(results_dir: str | Path, out_dir: str | Path | None = None,
     out = Path(out_dir) if out_dir is not None else results_dir / "report"
     data, man = load(results_dir)
     axes = list(man["axis_keys"])
-    num = list(man["numeric_axes"])
-    if x not in axes:
-        x = num[0] if num else (axes[0] if axes else None)
-    if y not in axes or y == x:
-        y = next((k for k in num + axes if k not in (x,)), None)
-    if facet not in axes or facet in (x, y):
-        facet = None
-    rest = [k for k in axes if k not in (x, y, facet)]
+    x, y, facet, rest = plot_axes(man, x, y, facet)
     scalars = metric_names(data, man)
     traces = metric_names(data, man, traces=True)
     figures: list[Path] = []
@@ -277,8 +292,7 @@ def write_report(results_dir: str | Path, out_dir: str | Path | None = None,
                     or m == CONV and {"success", "steps_to_converge"} <= set(data)]
     if not heat_metrics and scalars:
         heat_metrics = [scalars[0]]
-    combos = [dict(zip(rest, vals)) for vals in
-              itertools.product(*(_uniques(data[k]) for k in rest))] if rest else [{}]
+    combos = combinations(data, rest)
     if x is not None:
         for w in combos:
             for metric in heat_metrics:
