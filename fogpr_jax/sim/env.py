@@ -1,0 +1,412 @@
+"""Functional, batched deformable-object environment (the contract the rollout engine uses).
+
+.. code-block:: python
+
+    from fogpr_jax import sim
+    env = sim.load("rolled_towel", backend="c", **overrides)   # or backend="warp"
+    params = env.default_params()                # EnvParams pytree of numbers (vmappable)
+    state = env.reset(key, params)               # EnvState
+    state = env.step(state, params, dp)          # dp (n_grippers, 3) [m] per control step
+    obs = env.observe(state, params, key)        # Obs
+
+``reset``, ``step`` and ``observe`` are pure, traceable JAX functions: they run inside
+``jax.jit(jax.lax.scan(...))`` and under ``jax.vmap`` over worlds (state, key, params batched).
+The C backend steps through one ``jax.pure_callback(..., vmap_method="broadcast_all")`` per
+control step, whose host side calls ``mujoco.rollout`` once for the whole batch with
+``nstep = substeps``, so a rollout is one ``lax.scan`` whatever the backend.
+
+Static fields (fix shapes, closed over): ``n_grippers``, ``n_points``, ``feedback_idx``,
+``feature`` (``"rolled_towel" | "plastic_sheet" | "peg_in_hole" | "towel_folding"``),
+``feature_kwargs`` (indices into the *feedback* set, e.g. ``{"pair": (0, 4)}``), ``control_dt``,
+``max_step``. Numbers are in :class:`EnvParams`.
+
+Gripper model: with ``robot=False`` the grippers are free mocap bodies and ``dp`` is clipped to
+``max_step`` per gripper. With ``robot=True`` (when :mod:`fogpr_jax.sim.ik` is available) ``dp``
+goes through the YuMi's differential IK (``ik.step``) and the *reached* TCP positions become the
+grippers' mocap targets, so the robot decides reachability and joint limits; ``state.q`` holds
+the 14 joint angles (length 0 without the robot).
+
+Precision: the physics vector has JAX's default float dtype at ``load`` time (float64 with
+``jax_enable_x64``, else float32); MJX-Warp computes in float32 and is cast at its boundary.
+Observations have the same dtype as the state; the caller casts for the GP.
+
+Materials / domain randomisation: ``EnvParams`` carries the material scales (Young's modulus,
+bending, damping, mass). Warp applies them functionally to the MJX model inside ``step`` (so
+``vmap`` over params randomises per world; :meth:`Env.model_batch` returns the explicit
+``(model_batch, in_axes)``). The C backend cannot vmap an ``MjModel``: its host side keeps one
+model copy per world and writes the scaled fields into it before each ``rollout`` call (only
+when they changed).
+
+Failure: a world whose physics becomes non-finite (or whose speed exceeds ``max_speed``) is
+flagged ``failed`` and frozen at its last good state; other worlds are unaffected.
+
+Goals: ``reset`` drives the grippers from the start along a straight scripted motion
+(``goal_bias`` plus a random direction of length U(0.5, 1)·``goal_magnitude`` per gripper, over
+``goal_steps`` control steps, then ``goal_settle`` still steps) and records the feedback points:
+``goal_points`` are reachable by construction. For the peg-in-hole scenes the pegs are placed
+at those goal points (non-colliding markers, as the pegs only define the goal).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from fogpr_jax.sim import backends, scenes
+
+__all__ = ["EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered"]
+
+
+class EnvParams(NamedTuple):
+    """Numeric environment settings (a pytree of scalars; vmap over it for sweeps).
+
+    Attributes:
+      noise_std: std of Gaussian noise added to observed points [m].
+      dropout_prob: probability that a point is not observed (mask False).
+      young_scale, bend_scale, damping_scale, mass_scale: material scales (1 = scene default).
+      goal_magnitude: random part of the scripted goal motion per gripper [m].
+      goal_scale: multiplies the scene's mean goal motion ``goal_bias``.
+    """
+
+    noise_std: jax.Array
+    dropout_prob: jax.Array
+    young_scale: jax.Array
+    bend_scale: jax.Array
+    damping_scale: jax.Array
+    mass_scale: jax.Array
+    goal_magnitude: jax.Array
+    goal_scale: jax.Array
+
+
+class EnvState(NamedTuple):
+    """Environment state (one world; batch by vmap).
+
+    Attributes:
+      physics: (nstate,) MuJoCo full-physics state vector (time, qpos, qvel, mocap, ...).
+      grippers: (n_grippers, 3) gripper (mocap) positions.
+      q: (14,) robot joint angles, or (0,) without the robot.
+      goal_points: (n_feedback, 3) reachable goal positions of the feedback points.
+      t: () int32 control-step counter.
+      failed: () bool, the world went non-finite / unstable and is frozen.
+    """
+
+    physics: jax.Array
+    grippers: jax.Array
+    q: jax.Array
+    goal_points: jax.Array
+    t: jax.Array
+    failed: jax.Array
+
+
+class Obs(NamedTuple):
+    """Observation: points (n_points, 3), mask (n_points,), feedback (n_feedback, 3), feedback_mask."""
+
+    points: jax.Array
+    mask: jax.Array
+    feedback: jax.Array
+    feedback_mask: jax.Array
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Env:
+    """A scene + backend. Hash/eq by identity, so it can be closed over or passed as static."""
+
+    name: str
+    backend: str
+    config: scenes.SceneConfig
+    info: scenes.SceneInfo
+    model: mujoco.MjModel
+    layout: backends.StateLayout
+    physics0: np.ndarray
+    mocap0: np.ndarray
+    max_speed: float
+    robot: Any = None
+    _c: Any = None
+    _warp: Any = None
+
+    # ---- static facts
+    @property
+    def n_grippers(self) -> int:
+        return len(self.info.grasp_idx)
+
+    @property
+    def n_points(self) -> int:
+        return self.info.n_points
+
+    @property
+    def feedback_idx(self) -> tuple:
+        return self.info.feedback_idx
+
+    @property
+    def n_feedback(self) -> int:
+        return len(self.info.feedback_idx)
+
+    @property
+    def feature(self) -> str:
+        return self.config.feature
+
+    @property
+    def feature_kwargs(self) -> dict:
+        return dict(self.info.feature_kwargs)
+
+    @property
+    def control_dt(self) -> float:
+        return self.config.control_dt
+
+    @property
+    def max_step(self) -> float:
+        return self.config.max_step
+
+    @property
+    def dtype(self):
+        return self.physics0.dtype
+
+    @property
+    def mjx_model(self):
+        """The MJX-Warp model (``backend='warp'`` only)."""
+        if self._warp is None:
+            raise AttributeError("mjx_model exists only for backend='warp'")
+        return self._warp[0]
+
+    # ---- params
+    def default_params(self) -> EnvParams:
+        """The scene's default :class:`EnvParams` (scalars of the state dtype)."""
+        c = self.config
+        f = lambda x: jnp.asarray(x, self.dtype)  # noqa: E731
+        return EnvParams(
+            noise_std=f(c.noise_std), dropout_prob=f(c.dropout_prob), young_scale=f(1.0),
+            bend_scale=f(1.0), damping_scale=f(1.0), mass_scale=f(1.0),
+            goal_magnitude=f(c.goal_magnitude), goal_scale=f(1.0),
+        )
+
+    def model_batch(self, params: EnvParams):
+        """``(mjx_model_batch, in_axes)`` for batched ``params`` (Warp only): the explicit form
+        of the per-world material randomisation that ``step`` otherwise applies itself."""
+        mx, _ = self._warp
+        mat = _material(params)
+        vb = np.unique(self.model.flex_vertbodyid)
+        batch = jax.vmap(lambda m_: backends.warp_apply_material(mx, mx, vb, m_))(mat)
+        in_axes = jax.tree.map(lambda x: None, mx)
+        in_axes = in_axes.replace(
+            body_mass=0, body_inertia=0,
+            _impl=in_axes._impl.replace(flex_stiffness=0, flex_bending=0, flex_damping=0),
+        )
+        return batch, in_axes
+
+    # ---- dynamics
+    def _physics_step(self, physics, grip_old, grip_new, params, model=None):
+        L = self.layout
+        mocap = jnp.asarray(self.mocap0, physics.dtype)  # pegs etc. stay put
+        alpha = (jnp.arange(1, self.config.substeps + 1, dtype=physics.dtype) / self.config.substeps)
+        gi = jnp.asarray(self.info.gripper_mocap)
+        path = grip_old[None] + alpha[:, None, None] * (grip_new - grip_old)[None]
+        ctrl = jnp.broadcast_to(mocap, (self.config.substeps,) + mocap.shape).at[:, gi].set(path)
+        mat = _material(params)
+        if self.backend == "c":
+            return backends.c_physics_step(self._c, physics, ctrl, jnp.stack(mat))
+        mx, d0 = self._warp
+        vb = np.unique(self.model.flex_vertbodyid)
+        mx_w = model if model is not None else backends.warp_apply_material(mx, mx, vb, mat)
+        return backends.warp_physics_step(mx_w, d0, L, physics, ctrl)
+
+    def _check(self, physics):
+        L = self.layout
+        qvel = physics[L.qvel : L.qvel + L.nv]
+        return jnp.all(jnp.isfinite(physics)) & (jnp.max(jnp.abs(qvel)) < self.max_speed)
+
+    def step(self, state: EnvState, params: EnvParams, dp: jax.Array, model=None) -> EnvState:
+        """Advance one control step.
+
+        Args:
+          state: current :class:`EnvState`.
+          params: :class:`EnvParams`.
+          dp: (n_grippers, 3) desired gripper displacement [m]; each row is clipped to
+            ``max_step`` (and, with the robot, to what the IK reaches).
+          model: optional MJX-Warp model (e.g. one slice of :meth:`model_batch`); C ignores it.
+        Returns:
+          the next state; a failed world stays frozen.
+        """
+        dp = jnp.asarray(dp)
+        if dp.shape != (self.n_grippers, 3):
+            raise ValueError(f"dp must be (n_grippers, 3) = ({self.n_grippers}, 3), got {dp.shape}")
+        dp = dp.astype(self.dtype)
+        n = jnp.linalg.norm(dp, axis=-1, keepdims=True)
+        dp = dp * jnp.minimum(1.0, self.max_step / jnp.maximum(n, 1e-12))
+        q = state.q
+        if self.robot is not None:
+            q, target = self.robot.step(q, state.grippers, dp)
+        else:
+            target = state.grippers + dp
+        physics = self._physics_step(state.physics, state.grippers, target, params, model)
+        ok = self._check(physics) & ~state.failed
+        keep = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
+        return EnvState(
+            physics=keep(physics, state.physics),
+            grippers=keep(target, state.grippers),
+            q=keep(q, state.q),
+            goal_points=state.goal_points,
+            t=state.t + 1,
+            failed=~ok,
+        )
+
+    def points(self, state: EnvState) -> jax.Array:
+        """(n_points, 3) true vertex positions (no noise): offset + qpos of each vertex's slides."""
+        L = self.layout
+        qpos = state.physics[L.qpos : L.qpos + L.nq]
+        idx = jnp.asarray(self.info.vert_qposadr)[:, None] + jnp.arange(3)
+        return jnp.asarray(self.info.vert_offset, self.dtype) + qpos[idx]
+
+    def reset(self, key: jax.Array, params: EnvParams) -> EnvState:
+        """Start state (the settled scene) with a random reachable goal.
+
+        Args:
+          key: PRNG key (goal direction and length).
+          params: :class:`EnvParams` (goal_magnitude, goal_scale, materials).
+        Returns:
+          :class:`EnvState` at the start, with ``goal_points`` (n_feedback, 3).
+        """
+        c = self.config
+        k_dir, k_len = jax.random.split(key)
+        d = jax.random.normal(k_dir, (self.n_grippers, 3), self.dtype)
+        d = d / jnp.linalg.norm(d, axis=-1, keepdims=True)
+        length = params.goal_magnitude * jax.random.uniform(k_len, (self.n_grippers, 1), self.dtype, 0.5, 1.0)
+        total = params.goal_scale * jnp.asarray(c.goal_bias, self.dtype) + d * length
+        start = self.initial_state()
+        per = total / c.goal_steps
+        actions = jnp.concatenate(
+            [jnp.broadcast_to(per, (c.goal_steps,) + per.shape),
+             jnp.zeros((c.goal_settle,) + per.shape, self.dtype)]
+        )
+        end, _ = jax.lax.scan(lambda s, a: (self.step(s, params, a), None), start, actions)
+        goal = self.points(end)[jnp.asarray(self.feedback_idx)]
+        return start._replace(goal_points=goal, failed=end.failed)
+
+    def initial_state(self) -> EnvState:
+        """The settled start state (goal_points = the start feedback points)."""
+        phys = jnp.asarray(self.physics0)
+        q = jnp.zeros((0,), self.dtype) if self.robot is None else jnp.asarray(self.robot.q0, self.dtype)
+        s = EnvState(
+            physics=phys,
+            grippers=jnp.asarray(self.info.gripper_home, self.dtype),
+            q=q,
+            goal_points=jnp.zeros((self.n_feedback, 3), self.dtype),
+            t=jnp.zeros((), jnp.int32),
+            failed=jnp.zeros((), bool),
+        )
+        return s._replace(goal_points=self.points(s)[jnp.asarray(self.feedback_idx)])
+
+    def observe(self, state: EnvState, params: EnvParams, key: jax.Array) -> Obs:
+        """Observed point cloud with sensing noise and dropout (the paper's tracking failures).
+
+        points = x + noise_std·ε, ε ~ N(0, I); mask_i ~ Bernoulli(1 − dropout_prob). Masked-out
+        points keep their (noisy) values: consumers must use the mask.
+        """
+        k_n, k_d = jax.random.split(key)
+        x = self.points(state)
+        x = x + params.noise_std * jax.random.normal(k_n, x.shape, x.dtype)
+        mask = jax.random.uniform(k_d, (self.n_points,), x.dtype) >= params.dropout_prob
+        fb = jnp.asarray(self.feedback_idx)
+        return Obs(points=x, mask=mask, feedback=x[fb], feedback_mask=mask[fb])
+
+
+def _material(params: EnvParams) -> backends.Material:
+    return backends.Material(params.young_scale, params.bend_scale, params.damping_scale, params.mass_scale)
+
+
+def _mocap0(m: mujoco.MjModel) -> np.ndarray:
+    d = mujoco.MjData(m)
+    return d.mocap_pos.copy()
+
+
+def _settle(m: mujoco.MjModel, seconds: float) -> np.ndarray:
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    for _ in range(int(round(seconds / m.opt.timestep))):
+        mujoco.mj_step(m, d)
+    d.qvel[:] = 0.0  # start at rest
+    d.time = 0.0
+    state = np.empty(mujoco.mj_stateSize(m, backends.STATE_SPEC))
+    mujoco.mj_getState(m, d, state, backends.STATE_SPEC)
+    if not np.all(np.isfinite(state)):
+        raise RuntimeError("scene went non-finite while settling; lower young/raise damping")
+    return state
+
+
+def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
+         nthread: int | None = None, max_speed: float = 50.0) -> Env:
+    """Build an :class:`Env` from a :class:`~fogpr_jax.sim.scenes.SceneConfig`.
+
+    Args:
+      config: the scene config.
+      backend: ``"c"`` (MuJoCo C through ``mujoco.rollout``) or ``"warp"`` (MJX ``impl='warp'``).
+      robot: drive the grippers through the YuMi's IK (needs ``fogpr_jax.sim.ik``).
+      nthread: C rollout threads (default all cores).
+      max_speed: |qvel| above which a world counts as failed [m/s].
+    """
+    if backend not in ("c", "warp"):
+        raise ValueError(f"backend must be 'c' or 'warp', got {backend!r}")
+    model, info, _ = scenes.build(config)
+    dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
+    physics0 = _settle(model, config.settle_time).astype(dtype)
+    layout = backends.state_layout(model)
+    c = w = rb = None
+    if backend == "c":
+        c = backends.CRollout(model, config.substeps, nthread)
+    else:
+        w = backends.warp_model(model)
+    if robot:
+        from fogpr_jax.sim import robot as _robot
+
+        rb = _robot.make_robot(info.gripper_home, config.max_step)
+    return Env(name=config.name, backend=backend, config=config, info=info, model=model,
+               layout=layout, physics0=physics0, mocap0=_mocap0(model), max_speed=max_speed, robot=rb, _c=c, _warp=w)
+
+
+_REGISTRY: dict[str, Any] = {n: None for n in scenes.SCENE_NAMES}
+
+
+def register(name: str, factory) -> None:
+    """Register ``factory(**overrides) -> Env``-like under ``name``."""
+    _REGISTRY[name] = factory
+
+
+def registered() -> tuple:
+    """Names accepted by :func:`load`."""
+    _maybe_register_synthetic()
+    return tuple(_REGISTRY)
+
+
+def _maybe_register_synthetic() -> None:
+    if "synthetic" in _REGISTRY:
+        return
+    try:
+        from fogpr_jax.sim import synthetic  # written by the lead
+    except ImportError:
+        return
+    if hasattr(synthetic, "make_synthetic"):
+        _REGISTRY["synthetic"] = synthetic.make_synthetic
+
+
+def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None = None,
+         **overrides: Any) -> Env:
+    """Load a registered scene by name with config overrides.
+
+    Args:
+      name: one of :func:`registered` (rolled_towel, plastic_sheet, peg_in_hole_unstretchable,
+        peg_in_hole_stretchable, towel_folding, and synthetic when present).
+      backend: ``"c"`` or ``"warp"``.
+      robot: drive grippers through the YuMi IK.
+      **overrides: :class:`~fogpr_jax.sim.scenes.SceneConfig` fields (e.g. ``count=(5, 5)``).
+    """
+    _maybe_register_synthetic()
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown scene {name!r}; registered: {list(_REGISTRY)}")
+    factory = _REGISTRY[name]
+    if factory is not None:
+        return factory(**overrides)
+    return make(scenes.default_config(name, **overrides), backend=backend, robot=robot, nthread=nthread)

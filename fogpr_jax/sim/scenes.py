@@ -1,0 +1,355 @@
+"""The paper's five deformable scenes as MuJoCo ``flexcomp`` objects held by two grippers.
+
+Each scene is a frozen :class:`SceneConfig` (numbers and structural choices, overridable by
+keyword) and :func:`build` turns it into a compiled ``mujoco.MjModel`` plus a :class:`SceneInfo`
+(derived, never written back into the config): which flex vertices each gripper holds, which
+are the feedback points, and how to read vertex positions straight out of ``qpos``.
+
+Materials are MuJoCo's flex elasticity (``<elasticity young poisson thickness damping>``), so
+"stretchable" vs "unstretchable" fabric and a "stiff plastic sheet" differ only in Young's
+modulus E and thickness h: membrane stiffness ∝ E·h, bending stiffness ∝ E·h³/12. MuJoCo 4.0
+integrates flex elasticity only with ``integrator="discrete"``, which stays stable up to
+E ≈ 1e9 Pa at dt = 2 ms here, so no substep hacks are needed.
+
+Grasp: each gripper is a mocap body; every held vertex is tied to it by a ``connect`` equality
+(anchor = the vertex offset in the gripper frame), so a gripper translation carries its
+vertices rigidly (orientation is held fixed, as in the paper's controller).
+
+Scenes (paper, Sec. VI): ``rolled_towel`` (a thick 3-D flex beam), ``plastic_sheet`` (a stiff
+2-D shell), ``peg_in_hole_unstretchable`` / ``peg_in_hole_stretchable`` (hanging fabric, two hole
+points must reach two pegs), ``towel_folding`` (a towel lying on the table).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import mujoco
+import numpy as np
+
+__all__ = [
+    "SceneConfig",
+    "SceneInfo",
+    "SCENE_NAMES",
+    "default_config",
+    "build",
+    "FLEX_NAME",
+    "GRIPPER_NAMES",
+    "PEG_NAMES",
+]
+
+FLEX_NAME = "object"
+GRIPPER_NAMES = ("gripper_0", "gripper_1")
+PEG_NAMES = ("peg_0", "peg_1")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+    """Everything that defines one scene (structural fields fix shapes; numbers are defaults).
+
+    Attributes:
+      name: registry name.
+      kind: ``"beam"`` (3-D flex, grid ``count`` = (nx, ny, nz)) or ``"shell"`` (2-D flex).
+      count: flex grid vertex counts (shell: (nx, ny); beam: (nx, ny, nz)).
+      spacing: grid spacing [m].
+      pos: position of the grid centre [m].
+      vertical: shell hangs in the x-z plane (True) or lies in the x-y plane (False).
+      radius: flex collision radius [m].
+      mass: total object mass [kg].
+      young, poisson, thickness, damping: flex elasticity (E [Pa], ν, h [m], Rayleigh damping).
+      grasp: where the two grippers hold the object, a scene-specific keyword (see ``_grasp``).
+      n_feedback: number of feedback points (scene-specific placement, see ``_feedback``).
+      timestep: physics step [s]; substeps: physics steps per control step.
+      max_step: max gripper displacement per control step [m].
+      goal_steps / goal_settle: control steps of the scripted goal motion / of holding still.
+      goal_bias: mean scripted gripper displacement per gripper, ((3,), (3,)) [m].
+      goal_magnitude, noise_std, dropout_prob: defaults of the matching EnvParams entries.
+      friction: flex sliding friction (towel on the table).
+      settle_time: seconds of physics (grippers still) that give the reset state.
+    """
+
+    name: str
+    kind: str
+    count: tuple
+    spacing: float
+    pos: tuple = (0.0, 0.0, 0.35)
+    vertical: bool = False
+    radius: float = 0.004
+    mass: float = 0.05
+    young: float = 1e5
+    poisson: float = 0.3
+    thickness: float = 1e-3
+    damping: float = 1e-3
+    grasp: str = "ends"
+    n_feedback: int = 5
+    timestep: float = 0.002
+    substeps: int = 20
+    max_step: float = 0.01
+    goal_steps: int = 10
+    goal_settle: int = 5
+    goal_bias: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    goal_magnitude: float = 0.05
+    noise_std: float = 0.0
+    dropout_prob: float = 0.0
+    friction: float = 0.5
+    settle_time: float = 1.0
+    feature: str = ""
+    solref_grasp: float = 0.01
+
+    def replace(self, **overrides: Any) -> "SceneConfig":
+        unknown = set(overrides) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise TypeError(
+                f"unknown scene override(s) {sorted(unknown)} for scene {self.name!r}; "
+                f"valid keys: {[f.name for f in dataclasses.fields(self)]}"
+            )
+        return dataclasses.replace(self, **overrides)
+
+    @property
+    def control_dt(self) -> float:
+        return self.timestep * self.substeps
+
+
+_DEFAULTS = {
+    # A rolled towel: a 0.52 m x 8 cm strap, 3 vertices wide, whose shell thickness (2 cm) gives
+    # it a thick rope's bending stiffness E*h^3/12 while E*h keeps it from stretching. (A 3-D flex
+    # beam, kind="beam", also works but MuJoCo warns of an ill-conditioned M+K above E = 1e5.)
+    "rolled_towel": SceneConfig(
+        name="rolled_towel", kind="shell", count=(13, 3), spacing=0.04, mass=0.3,
+        young=1e6, poisson=0.3, thickness=0.02, damping=2e-3, radius=0.006, grasp="ends",
+        n_feedback=5, feature="rolled_towel",
+        goal_bias=((0.06, 0.0, 0.03), (-0.06, 0.0, 0.03)),
+    ),
+    # A plastic sheet: E·h large (no stretch) with bending E·h³/12 small enough to bend.
+    "plastic_sheet": SceneConfig(
+        name="plastic_sheet", kind="shell", count=(9, 6), spacing=0.04, mass=0.05,
+        young=2e8, poisson=0.35, thickness=5e-4, damping=1e-3, grasp="short_edges",
+        n_feedback=9, feature="plastic_sheet",
+        goal_bias=((0.05, 0.0, 0.0), (-0.05, 0.0, 0.0)),
+    ),
+    # Hanging fabric held at its top corners; two hole points near the bottom edge.
+    "peg_in_hole_unstretchable": SceneConfig(
+        name="peg_in_hole_unstretchable", kind="shell", count=(9, 9), spacing=0.03,
+        vertical=True, pos=(0.0, 0.0, 0.45), mass=0.03, young=1e6, poisson=0.3,
+        thickness=1e-3, damping=1e-3, grasp="top_corners", n_feedback=2,
+        feature="peg_in_hole", goal_bias=((0.0, 0.04, 0.0), (0.0, 0.04, 0.0)),
+    ),
+    "peg_in_hole_stretchable": SceneConfig(
+        name="peg_in_hole_stretchable", kind="shell", count=(9, 9), spacing=0.03,
+        vertical=True, pos=(0.0, 0.0, 0.45), mass=0.03, young=1e4, poisson=0.3,
+        thickness=1e-3, damping=1e-3, grasp="top_corners", n_feedback=2,
+        feature="peg_in_hole", goal_bias=((-0.02, 0.04, 0.0), (0.02, 0.04, 0.0)),
+    ),
+    # A towel lying on the table, held at the two corners of its near edge; folding lifts them.
+    "towel_folding": SceneConfig(
+        name="towel_folding", kind="shell", count=(9, 9), spacing=0.04, pos=(0.0, 0.0, 0.006),
+        mass=0.05, young=5e4, poisson=0.3, thickness=1e-3, damping=1e-3, radius=0.005,
+        grasp="near_corners", n_feedback=0, feature="towel_folding",
+        goal_bias=((0.12, 0.0, 0.08), (0.12, 0.0, 0.08)),
+    ),
+}
+
+SCENE_NAMES = tuple(_DEFAULTS)
+
+
+def default_config(name: str, **overrides: Any) -> SceneConfig:
+    """The default :class:`SceneConfig` of scene ``name``, with keyword overrides applied."""
+    if name not in _DEFAULTS:
+        raise KeyError(f"unknown scene {name!r}; registered scenes: {list(SCENE_NAMES)}")
+    return _DEFAULTS[name].replace(**overrides)
+
+
+class SceneInfo(NamedTuple):
+    """Derived facts about a compiled scene (all host-side numpy / Python).
+
+    Attributes:
+      n_points: number of flex vertices (the object's point cloud).
+      vert_qposadr: (n_points,) qpos address of each vertex's first slide joint.
+      vert_offset: (n_points, 3) vertex world position at qpos = 0.
+      grasp_idx: per gripper, the tuple of held vertex indices.
+      feedback_idx: indices of the feedback points into the cloud.
+      feature_kwargs: feature options, indices into the *feedback* set.
+      gripper_mocap: (n_grippers,) mocap ids of the grippers.
+      gripper_home: (n_grippers, 3) gripper start positions.
+      edges: (n_edges, 2) flex edge vertex pairs (for strain measurements).
+    """
+
+    n_points: int
+    vert_qposadr: np.ndarray
+    vert_offset: np.ndarray
+    grasp_idx: tuple
+    feedback_idx: tuple
+    feature_kwargs: dict
+    gripper_mocap: np.ndarray
+    gripper_home: np.ndarray
+    edges: np.ndarray
+
+
+def _flex_xml(cfg: SceneConfig) -> str:
+    if cfg.kind == "beam":
+        if len(cfg.count) != 3:
+            raise ValueError(f"beam scenes need count=(nx, ny, nz), got {cfg.count}")
+        count = " ".join(str(c) for c in cfg.count)
+        elast = f'<elasticity young="{cfg.young}" poisson="{cfg.poisson}" damping="{cfg.damping}"/>'
+        dim = 3
+        sp = f"{cfg.spacing} {0.8 * cfg.spacing} {0.8 * cfg.spacing}"
+    elif cfg.kind == "shell":
+        if len(cfg.count) != 2:
+            raise ValueError(f"shell scenes need count=(nx, ny), got {cfg.count}")
+        count = f"{cfg.count[0]} {cfg.count[1]} 1"
+        elast = (
+            f'<elasticity young="{cfg.young}" poisson="{cfg.poisson}" thickness="{cfg.thickness}" '
+            f'damping="{cfg.damping}" elastic2d="both"/>'
+        )
+        dim = 2
+        sp = f"{cfg.spacing} {cfg.spacing} {cfg.spacing}"
+    else:
+        raise ValueError(f"kind must be 'beam' or 'shell', got {cfg.kind!r}")
+    euler = ' euler="90 0 0"' if cfg.vertical else ""
+    pos = " ".join(str(p) for p in cfg.pos)
+    return (
+        f'<flexcomp name="{FLEX_NAME}" type="grid" count="{count}" spacing="{sp}" pos="{pos}"{euler} '
+        f'radius="{cfg.radius}" dim="{dim}" mass="{cfg.mass}" rgba="0.85 0.55 0.3 1">'
+        f"{elast}"
+        f'<contact selfcollide="none" friction="{cfg.friction}" condim="3"/>'
+        f"</flexcomp>"
+    )
+
+
+def _base_xml(cfg: SceneConfig) -> str:
+    g = "".join(
+        f'<body name="{n}" mocap="true" pos="0 0 0.5">'
+        f'<geom type="box" size="0.012 0.012 0.012" rgba="0.2 0.3 0.8 1" contype="0" conaffinity="0"/>'
+        f"</body>"
+        for n in GRIPPER_NAMES
+    )
+    pegs = ""
+    if cfg.feature == "peg_in_hole":
+        # Non-colliding peg markers, placed at the goal by the renderer (see env.py).
+        pegs = "".join(
+            f'<body name="{n}" mocap="true" pos="0 0 -1"><geom type="cylinder" size="0.004 0.03" '
+            f'euler="90 0 0" rgba="0.2 0.7 0.2 1" contype="0" conaffinity="0"/></body>'
+            for n in PEG_NAMES
+        )
+    return f"""<mujoco model="{cfg.name}">
+  <option timestep="{cfg.timestep}" solver="CG" iterations="50" integrator="discrete">
+    <flag autoreset="disable"/>
+  </option>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light pos="0 0 1.5" dir="0 0 -1" directional="true"/>
+    <geom name="table" type="plane" size="1 1 0.05" rgba="0.8 0.8 0.8 1"/>
+    {g}{pegs}
+    {_flex_xml(cfg)}
+  </worldbody>
+</mujoco>"""
+
+
+def _grid_coords(v: np.ndarray, cfg: SceneConfig) -> np.ndarray:
+    """Integer grid coordinates (n, 3) of rest vertex positions v (n, 3) in the object frame."""
+    local = v - np.asarray(cfg.pos)
+    if cfg.vertical:  # euler 90 about x maps local y -> world z
+        local = local[:, [0, 2, 1]]
+    if cfg.kind == "beam":
+        sp = np.array([cfg.spacing, 0.8 * cfg.spacing, 0.8 * cfg.spacing])
+    else:
+        sp = np.array([cfg.spacing, cfg.spacing, 1.0])
+    ij = np.rint((local - local.min(0)) / sp).astype(int)
+    return ij
+
+
+def _select(ij: np.ndarray, **fixed: int) -> tuple:
+    ax = {"x": 0, "y": 1, "z": 2}
+    ok = np.ones(len(ij), bool)
+    for k, val in fixed.items():
+        ok &= ij[:, ax[k]] == val
+    return tuple(int(i) for i in np.flatnonzero(ok))
+
+
+def _grasp(cfg: SceneConfig, ij: np.ndarray) -> tuple:
+    nx, ny = int(ij[:, 0].max()), int(ij[:, 1].max())
+    if cfg.grasp == "ends":  # both beam ends, whole cross-section
+        return _select(ij, x=0), _select(ij, x=nx)
+    if cfg.grasp == "short_edges":  # the two short edges of a sheet, whole edge
+        return _select(ij, x=0), _select(ij, x=nx)
+    if cfg.grasp == "top_corners":  # hanging fabric: top row, two corners
+        return _select(ij, x=0, y=ny), _select(ij, x=nx, y=ny)
+    if cfg.grasp == "near_corners":  # towel on table: the two corners of the x = 0 edge
+        return _select(ij, x=0, y=0), _select(ij, x=0, y=ny)
+    raise ValueError(f"unknown grasp {cfg.grasp!r}")
+
+
+def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
+    nx, ny = int(ij[:, 0].max()), int(ij[:, 1].max())
+    if cfg.feature == "rolled_towel":
+        # One vertex per cross-section, evenly along the towel between the grips.
+        xs = np.unique(np.rint(np.linspace(1, nx - 1, cfg.n_feedback)).astype(int))
+        mid = int(ij[:, 1].max()) // 2
+        idx = tuple(_select(ij, x=int(x), y=mid, z=0)[0] for x in xs)
+        return idx, {"pair": (0, len(idx) - 1)}
+    if cfg.feature == "plastic_sheet":
+        k = int(round(np.sqrt(cfg.n_feedback)))
+        xs = np.unique(np.rint(np.linspace(1, nx - 1, k)).astype(int))
+        ys = np.unique(np.rint(np.linspace(0, ny, k)).astype(int))
+        idx = tuple(_select(ij, x=int(x), y=int(y))[0] for x in xs for y in ys)
+        return idx, {}
+    if cfg.feature == "peg_in_hole":
+        # Two hole points one row above the bottom edge, a quarter in from each side.
+        xa, xb = int(round(nx / 4)), int(round(3 * nx / 4))
+        idx = (_select(ij, x=xa, y=1)[0], _select(ij, x=xb, y=1)[0])
+        return idx, {"holes": (0, 1)}
+    if cfg.feature == "towel_folding":
+        return tuple(range(len(ij))), {}
+    raise ValueError(f"unknown feature {cfg.feature!r}")
+
+
+def build(cfg: SceneConfig) -> tuple[mujoco.MjModel, SceneInfo, mujoco.MjSpec]:
+    """Compile a scene.
+
+    Args:
+      cfg: the scene config.
+    Returns:
+      (model, info, spec): the compiled MjModel, derived :class:`SceneInfo`, and the MjSpec
+      (for attaching a robot or rendering variants).
+    """
+    spec = mujoco.MjSpec.from_string(_base_xml(cfg))
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    v = d.flexvert_xpos.copy()
+    ij = _grid_coords(v, cfg)
+    grasp = _grasp(cfg, ij)
+    fb, fkw = _feedback(cfg, ij)
+    home = np.stack([v[list(g)].mean(0) for g in grasp])
+    for gi, (gname, verts) in enumerate(zip(GRIPPER_NAMES, grasp)):
+        spec.body(gname).pos = home[gi]
+        for vi in verts:
+            eq = spec.add_equality()
+            eq.type = mujoco.mjtEq.mjEQ_CONNECT
+            eq.objtype = mujoco.mjtObj.mjOBJ_BODY
+            eq.name1 = gname
+            eq.name2 = f"{FLEX_NAME}_{vi}"
+            eq.data[0:3] = v[vi] - home[gi]
+            eq.solref = [cfg.solref_grasp, 1.0]
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    bodies = m.flex_vertbodyid[m.flex_vertadr[0] : m.flex_vertadr[0] + m.flex_vertnum[0]]
+    qadr = m.jnt_qposadr[m.body_jntadr[bodies]]
+    if not np.all(m.body_jntnum[bodies] == 3):
+        raise RuntimeError("expected 3 slide joints per flex vertex (flexcomp dof='full')")
+    offset = d.flexvert_xpos - d.qpos[qadr[:, None] + np.arange(3)]
+    mocap = np.array([m.body_mocapid[m.body(n).id] for n in GRIPPER_NAMES])
+    info = SceneInfo(
+        n_points=int(m.flex_vertnum[0]),
+        vert_qposadr=qadr.astype(np.int32),
+        vert_offset=offset,
+        grasp_idx=grasp,
+        feedback_idx=fb,
+        feature_kwargs=fkw,
+        gripper_mocap=mocap,
+        gripper_home=home,
+        edges=m.flex_edge.copy(),
+    )
+    return m, info, spec

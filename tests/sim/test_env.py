@@ -1,0 +1,270 @@
+"""Tests for fogpr_jax/sim/env.py: the batched env contract, against MuJoCo's C engine."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from fogpr_jax import sim
+from fogpr_jax.sim import backends
+
+B = 2
+
+
+def _batch(x, n=B):
+    return jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), x)
+
+
+@pytest.fixture(scope="module")
+def rollouts(small_c_envs):
+    """Each scene: jit(scan(vmap(step))) of 200 random actions from vmapped resets."""
+    out = {}
+    for name, env in small_c_envs.items():
+        params = _batch(env.default_params())
+
+        @jax.jit
+        def run(keys, acts, env=env, params=params):
+            s0 = jax.vmap(env.reset)(keys, params)
+
+            def body(s, a):
+                s = jax.vmap(env.step)(s, params, a)
+                obs = jax.vmap(env.observe)(s, params, keys)
+                return s, obs.points
+
+            return s0, *jax.lax.scan(body, s0, acts)
+
+        keys = jax.random.split(jax.random.key(0), B)
+        acts = jax.random.uniform(jax.random.key(1), (200, B, env.n_grippers, 3), minval=-1, maxval=1)
+        out[name] = (env, *run(keys, acts * env.max_step))
+    return out
+
+
+@pytest.mark.parametrize("name", sim.SCENE_NAMES)
+def test_every_scene_resets_and_steps_200_random_actions_without_nan(rollouts, name):
+    env, s0, s, pts = rollouts[name]
+    assert pts.shape == (200, B, env.n_points, 3)
+    assert s.physics.shape == (B, env.layout.size) and s.grippers.shape == (B, env.n_grippers, 3)
+    assert s0.goal_points.shape == (B, env.n_feedback, 3)
+    assert bool(jnp.all(jnp.isfinite(pts))) and not bool(jnp.any(s.failed))
+    assert s.t.tolist() == [200] * B
+    # The object moved (the grippers carried it) and stayed near the workspace.
+    assert float(jnp.max(jnp.abs(pts[-1] - pts[0]))) > 1e-3
+    assert float(jnp.max(jnp.abs(pts))) < 2.0
+    assert env.feature in ("rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding")
+    assert all(0 <= i < env.n_points for i in env.feedback_idx)
+    for v in env.feature_kwargs.values():
+        assert all(0 <= i < env.n_feedback for i in v)
+
+
+def _reference_c_steps(env, physics, grippers, dps, params):
+    """Plain ``mujoco.mj_step`` loop with the env's semantics: interpolated mocap per substep,
+    cold solver start per control step, material scales written into a model copy."""
+    m = backends.CRollout(env.model, env.config.substeps, 1).models_for(
+        np.array([[params.young_scale, params.bend_scale, params.damping_scale, params.mass_scale]], float))[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, np.asarray(physics, float), backends.STATE_SPEC)
+    g = np.asarray(grippers, float).copy()
+    n = env.config.substeps
+    for dp in dps:
+        dp = np.asarray(dp, float)
+        norm = np.linalg.norm(dp, axis=-1, keepdims=True)
+        dp = dp * np.minimum(1.0, env.max_step / np.maximum(norm, 1e-12))
+        d.qacc_warmstart[:] = 0.0
+        for k in range(1, n + 1):
+            d.mocap_pos[env.info.gripper_mocap] = g + k / n * dp
+            mujoco.mj_step(m, d)
+        g = g + dp
+    out = np.empty(env.layout.size)
+    mujoco.mj_getState(m, d, out, backends.STATE_SPEC)
+    return out
+
+
+@pytest.mark.parametrize("young_scale", [1.0, 2.5])
+def test_c_backend_step_matches_plain_mj_step_loop(small_c_envs, young_scale):
+    env = small_c_envs["peg_in_hole_stretchable"]
+    params = env.default_params()._replace(young_scale=jnp.asarray(young_scale))
+    s = env.initial_state()
+    dps = np.random.default_rng(0).uniform(-1, 1, (6, 2, 3)) * env.max_step * 1.5
+    step = jax.jit(env.step)
+    for dp in dps:
+        s = step(s, params, jnp.asarray(dp))
+    ref = _reference_c_steps(env, env.physics0, env.info.gripper_home, dps, params)
+    np.testing.assert_allclose(np.asarray(s.physics), ref, atol=1e-9, rtol=0)
+
+
+def test_material_scale_equals_recompiled_youngs_modulus(small_c_envs):
+    """young_scale=2 on the base model is MuJoCo's own compile of E' = 2E (stiffness ∝ E)."""
+    env = small_c_envs["plastic_sheet"]
+    m2, _, _ = sim.scenes.build(env.config.replace(young=2 * env.config.young))
+    pool = backends.CRollout(env.model, env.config.substeps, 1)
+    scaled = pool.models_for(np.array([[2.0, 1.0, 1.0, 1.0]]))[0]
+    np.testing.assert_allclose(scaled.flex_stiffness, m2.flex_stiffness, rtol=1e-12)
+    np.testing.assert_allclose(scaled.flex_bending, m2.flex_bending, rtol=1e-12)
+    # and the base model is untouched
+    np.testing.assert_allclose(env.model.flex_stiffness, m2.flex_stiffness / 2, rtol=1e-12)
+
+
+def test_vmapped_batch_equals_each_world_alone(small_c_envs):
+    env = small_c_envs["rolled_towel"]
+    p = env.default_params()
+    pb = jax.tree.map(lambda x: jnp.stack([x, x]), p)._replace(young_scale=jnp.array([1.0, 3.0]))
+    keys = jax.random.split(jax.random.key(3), 2)
+    sb = jax.jit(jax.vmap(env.reset))(keys, pb)
+    dp = jnp.array([[0.004, 0.0, 0.002], [-0.004, 0.001, 0.0]])
+    sb = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None)))(sb, pb, dp)
+    for i in range(2):
+        pi = jax.tree.map(lambda x: x[i], pb)
+        si = env.step(env.reset(keys[i], pi), pi, dp)
+        np.testing.assert_allclose(np.asarray(sb.physics[i]), np.asarray(si.physics), atol=1e-8, rtol=0)
+        np.testing.assert_allclose(np.asarray(sb.goal_points[i]), np.asarray(si.goal_points), atol=1e-8, rtol=0)
+    assert float(jnp.max(jnp.abs(sb.goal_points[0] - sb.goal_points[1]))) > 1e-4
+
+
+def test_grasped_points_follow_the_grippers(small_c_envs):
+    env = small_c_envs["towel_folding"]
+    params = env.default_params()
+    s = env.initial_state()
+    step = jax.jit(env.step)
+    dp = jnp.array([[0.0035, 0.0, 0.0035], [0.0035, 0.0, 0.0035]])  # under max_step
+    for _ in range(15):  # 5 cm up and 5 cm over
+        s = step(s, params, dp)
+    for _ in range(5):
+        s = step(s, params, jnp.zeros((2, 3)))
+    pts = np.asarray(env.points(s))
+    home = env.info.gripper_home
+    np.testing.assert_allclose(np.asarray(s.grippers), home + 15 * np.asarray(dp), atol=1e-12)
+    for g, idx in enumerate(env.info.grasp_idx):
+        rest = np.asarray(env.points(env.initial_state()))[list(idx)] - home[g]
+        err = np.linalg.norm(pts[list(idx)] - (np.asarray(s.grippers[g]) + rest), axis=-1)
+        assert err.max() < 5e-3, err
+
+
+def _max_strain(env, s0, s):
+    e = env.info.edges
+    p0, p = np.asarray(env.points(s0)), np.asarray(env.points(s))
+    L0 = np.linalg.norm(p0[e[:, 0]] - p0[e[:, 1]], axis=1)
+    L = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    return float(np.max(L / L0 - 1))
+
+
+@pytest.fixture(scope="module")
+def rest_strain():
+    """Edge strain of the hanging fabrics at rest, relative to the unstrained flat mesh."""
+    out = {}
+    for name in ("peg_in_hole_unstretchable", "peg_in_hole_stretchable"):
+        env = sim.load(name, backend="c", count=(7, 7), settle_time=1.5)
+        m = env.model
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        e = env.info.edges
+        p0 = d.flexvert_xpos
+        L0 = np.linalg.norm(p0[e[:, 0]] - p0[e[:, 1]], axis=1)
+        p = np.asarray(env.points(env.initial_state()))
+        L = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+        out[name] = float(np.max(L / L0 - 1))
+    return out
+
+
+def test_unstretchable_fabric_does_not_stretch_under_its_weight(rest_strain):
+    assert rest_strain["peg_in_hole_unstretchable"] < 0.015
+
+
+def test_stretchable_fabric_stretches_under_its_weight(rest_strain):
+    assert rest_strain["peg_in_hole_stretchable"] > 0.08
+    assert rest_strain["peg_in_hole_stretchable"] > 8 * rest_strain["peg_in_hole_unstretchable"]
+
+
+@pytest.mark.parametrize("name", ["rolled_towel", "plastic_sheet"])
+def test_towel_and_sheet_bend_without_stretching_when_ends_are_pushed_together(small_c_envs, name):
+    env = small_c_envs[name]
+    params = env.default_params()
+    s0 = env.initial_state()
+    span = float(np.ptp(env.info.gripper_home[:, 0]))
+    n = int(np.ceil(0.3 * span / 2 / 0.004))
+    dp = jnp.array([[0.3 * span / 2 / n, 0, 0], [-0.3 * span / 2 / n, 0, 0]])
+    step = jax.jit(env.step)
+    s = s0
+    for _ in range(n):
+        s = step(s, params, dp)
+    for _ in range(20):
+        s = step(s, params, jnp.zeros((2, 3)))
+    p = np.asarray(env.points(s))
+    # The ends came 30% closer: the object must leave the straight line (bend) ...
+    assert np.ptp(p[:, 2]) - np.ptp(np.asarray(env.points(s0))[:, 2]) > 0.03
+    # ... and must not stretch.
+    assert _max_strain(env, s0, s) < 0.02
+
+
+def test_noise_and_dropout_have_the_configured_statistics(small_c_envs):
+    env = small_c_envs["towel_folding"]
+    params = env.default_params()._replace(noise_std=jnp.asarray(0.01), dropout_prob=jnp.asarray(0.3))
+    s = env.initial_state()
+    keys = jax.random.split(jax.random.key(7), 400)
+    obs = jax.jit(jax.vmap(env.observe, in_axes=(None, None, 0)))(s, params, keys)
+    err = np.asarray(obs.points - env.points(s)[None])
+    n = err.size
+    assert abs(err.mean()) < 4 * 0.01 / np.sqrt(n)
+    assert abs(err.std() / 0.01 - 1) < 4 / np.sqrt(2 * n)
+    frac = 1 - float(np.mean(np.asarray(obs.mask)))
+    assert abs(frac - 0.3) < 4 * np.sqrt(0.3 * 0.7 / obs.mask.size)
+    np.testing.assert_array_equal(obs.feedback_mask, obs.mask[:, np.asarray(env.feedback_idx)])
+    np.testing.assert_array_equal(obs.feedback, obs.points[:, np.asarray(env.feedback_idx)])
+    clean = env.observe(s, env.default_params()._replace(noise_std=jnp.asarray(0.0), dropout_prob=jnp.asarray(0.0)), keys[0])
+    assert bool(jnp.all(clean.mask))
+    np.testing.assert_allclose(clean.points, env.points(s), atol=0)
+
+
+def test_observed_points_are_mujocos_flex_vertex_positions(small_c_envs):
+    env = small_c_envs["plastic_sheet"]
+    m = env.model
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, np.asarray(env.physics0), backends.STATE_SPEC)
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(np.asarray(env.points(env.initial_state())), d.flexvert_xpos, atol=1e-12)
+
+
+def test_a_non_finite_world_is_flagged_and_frozen_while_others_run_on(small_c_envs):
+    env = small_c_envs["plastic_sheet"]
+    p = _batch(env.default_params())
+    s = _batch(env.initial_state())
+    bad = s.physics.at[1, env.layout.qvel + 3].set(jnp.nan)
+    s = s._replace(physics=bad)
+    dp = jnp.array([[0.003, 0.0, 0.0], [-0.003, 0.0, 0.0]])
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None)))
+    s1 = step(s, p, dp)
+    s2 = step(s1, p, dp)
+    assert s2.failed.tolist() == [False, True]
+    np.testing.assert_array_equal(np.asarray(s2.physics[1]), np.asarray(bad[1]))  # frozen
+    np.testing.assert_array_equal(np.asarray(s2.grippers[1]), np.asarray(s.grippers[1]))
+    alone = env.step(env.step(env.initial_state(), env.default_params(), dp), env.default_params(), dp)
+    np.testing.assert_allclose(np.asarray(s2.physics[0]), np.asarray(alone.physics), atol=1e-12)
+
+
+def test_goals_are_random_by_seed_and_reached_by_the_scripted_motion(small_c_envs):
+    env = small_c_envs["rolled_towel"]
+    p = env.default_params()
+    g1 = env.reset(jax.random.key(1), p).goal_points
+    g2 = env.reset(jax.random.key(2), p).goal_points
+    assert float(jnp.max(jnp.abs(g1 - g2))) > 1e-3
+    np.testing.assert_allclose(env.reset(jax.random.key(1), p).goal_points, g1, atol=0)
+    # Without motion the goal is the start: the goal is a state the env actually visits.
+    still = env.reset(jax.random.key(1), p._replace(goal_magnitude=jnp.asarray(0.0), goal_scale=jnp.asarray(0.0)))
+    start_fb = env.points(env.initial_state())[jnp.asarray(env.feedback_idx)]
+    np.testing.assert_allclose(still.goal_points, start_fb, atol=2e-3)
+    assert float(jnp.max(jnp.linalg.norm(g1 - start_fb, axis=-1))) > 0.01
+
+
+def test_bad_action_shape_raises_a_clear_error(small_c_envs):
+    env = small_c_envs["rolled_towel"]
+    with pytest.raises(ValueError, match=r"dp must be \(n_grippers, 3\)"):
+        env.step(env.initial_state(), env.default_params(), jnp.zeros((3,)))
+
+
+def test_unknown_scene_and_override_raise_clear_errors():
+    with pytest.raises(KeyError, match="registered"):
+        sim.load("no_such_scene")
+    with pytest.raises(TypeError, match="valid keys"):
+        sim.load("rolled_towel", nonsense=1)
+    with pytest.raises(ValueError, match="backend"):
+        sim.load("rolled_towel", backend="gpu")
