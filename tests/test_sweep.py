@@ -203,3 +203,40 @@ def test_sharding_over_4_fake_cpu_devices_gives_the_same_results_as_one(tmp_path
     assert set(d) == set(ref)
     for k in ref:
         np.testing.assert_array_equal(d[k], ref[k], err_msg=k)
+
+
+_DIST = r"""
+import json, sys
+import fogpr_jax; fogpr_jax.setup()
+sys.path.insert(0, sys.argv[3])
+from toy_task import ToyBuilder, toy_config
+from fogpr_jax.sweep import run_sweep
+import jax
+pid, out, port = int(sys.argv[1]), sys.argv[2], sys.argv[4]
+cfg = toy_config(distributed={"enabled": True, "coordinator_address": f"localhost:{port}",
+                              "num_processes": 2, "process_id": pid})
+b = ToyBuilder()
+res = run_sweep(cfg, b, out, progress=False)
+print(json.dumps({"pid": jax.process_index(), "count": jax.process_count(), "calls": b.calls}))
+"""
+
+
+def test_two_jax_distributed_processes_split_the_sweep_and_match_one_process(tmp_path, full_run):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "dist"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    procs = [subprocess.Popen([sys.executable, "-c", _DIST, str(i), str(out), str(TESTS), str(port)],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (o, e) in zip(procs, outs):
+        assert p.returncode == 0, e[-3000:]
+    infos = sorted((json.loads(o.strip().splitlines()[-1]) for o, _ in outs), key=lambda d: d["pid"])
+    assert infos == [{"pid": 0, "count": 2, "calls": 4}, {"pid": 1, "count": 2, "calls": 4}]
+    d, ref = to_numpy(load_results(out)), full_run[3]
+    for k in ref:
+        np.testing.assert_array_equal(d[k], ref[k], err_msg=k)
