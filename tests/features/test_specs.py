@@ -1,0 +1,117 @@
+"""Feature specs: registry, hashability, jit/vmap/plain agreement, values, lost points, errors."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import features_reference as ref
+from fogpr_jax import features as F
+
+N = 60
+
+
+@pytest.fixture(scope="module")
+def specs():
+    # knn for the towel keeps the numpy reference simple; the default (adaptive) is covered in
+    # test_fpfh and below for jit/vmap agreement.
+    return {
+        "rolled_towel": F.make_spec("rolled_towel", pair=(0, -1)),
+        "plastic_sheet": F.make_spec("plastic_sheet", point=4),
+        "peg_in_hole": F.make_spec("peg_in_hole", points=(2, 7)),
+        "towel_folding": F.make_spec("towel_folding"),
+    }
+
+
+@pytest.fixture(scope="module")
+def compute():
+    return jax.jit(F.compute, static_argnums=0)
+
+
+@pytest.fixture(scope="module")
+def batch():
+    rng = np.random.default_rng(4)
+    pts = np.stack([ref.sheet(rng, n=N, bend=0.2 + 0.1 * b) for b in range(3)])
+    mask = rng.uniform(size=(3, N)) > 0.1
+    mask[:, [0, 2, 4, 7, N - 1]] = True
+    return pts, mask
+
+
+def test_registry_dims_and_names(specs):
+    assert set(F.spec_names()) >= {"rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding"}
+    assert {k: s.dim for k, s in specs.items()} == {
+        "rolled_towel": 4, "plastic_sheet": 4, "peg_in_hole": 6, "towel_folding": 135}
+
+
+def test_specs_are_hashable_values_that_compare_by_type_and_content():
+    a = F.make_spec("rolled_towel", pair=[0, -1])
+    assert a == F.make_spec("rolled_towel", pair=(0, -1)) and hash(a) == hash(F.make_spec("rolled_towel"))
+    assert F.FeatureSpec("x", (F.Positions((0, 1)),)) != F.FeatureSpec("x", (F.PairDistance((0, 1)),))
+    t = F.make_spec("towel_folding", neighbourhood={"kind": "knn", "k": 12})
+    assert t.terms[0].neighbourhood == F.Neighbourhood("knn", k=12)
+    assert hash(t) != hash(F.make_spec("towel_folding"))
+
+
+@pytest.mark.parametrize("name", ["rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding"])
+def test_jit_vmap_and_plain_calls_agree(name, specs, compute, batch):
+    pts, mask = batch
+    spec = specs[name]
+    plain = F.compute(spec, pts[1], mask[1])  # eager, op by op (slow: once)
+    jit_ = [compute(spec, pts[b], mask[b]) for b in range(3)]
+    vm = jax.vmap(lambda p, m: F.compute(spec, p, m))(pts, mask)
+    lead = compute(spec, pts, mask)  # leading axes batched inside compute
+    np.testing.assert_allclose(jit_[1][0], plain[0], atol=1e-12)
+    assert plain[0].shape == (spec.dim,) and bool(plain[1])
+    for b in range(3):
+        for other in ((vm[0][b], vm[1][b]), (lead[0][b], lead[1][b])):
+            np.testing.assert_allclose(other[0], jit_[b][0], atol=1e-12)
+            assert bool(other[1]) == bool(jit_[b][1])
+
+
+def test_values_match_numpy(specs, compute, batch):
+    pts, mask = batch[0][0], batch[1][0]
+    v = ref.valid_of(pts, mask)
+    c = pts[v].mean(0)
+    x, ok = compute(specs["rolled_towel"], pts, mask)
+    np.testing.assert_allclose(x, np.r_[c, np.linalg.norm(pts[0] - pts[-1])], rtol=1e-12)
+    x, ok = compute(specs["peg_in_hole"], pts, mask)
+    np.testing.assert_allclose(x, np.r_[pts[2], pts[7]], rtol=0)
+    x, ok = compute(specs["plastic_sheet"], pts, mask)
+    s_ref, _, _ = ref.surface_variation_and_normal(pts, mask, 4, "knn", k=10)
+    np.testing.assert_allclose(x, np.r_[c, s_ref], atol=1e-10)
+
+
+def test_lost_points_give_invalid_flags_and_finite_values(specs, compute, batch):
+    pts, mask = batch[0][0].copy(), batch[1][0].copy()
+    pts[-1] = np.nan  # the rolled towel's pair point is lost
+    x, ok = compute(specs["rolled_towel"], pts, mask)
+    assert not bool(ok) and np.all(np.isfinite(x)) and float(x[3]) == 0.0
+    np.testing.assert_allclose(x[:3], pts[ref.valid_of(pts, mask)].mean(0), rtol=1e-12)
+    for spec in specs.values():
+        x, ok = compute(spec, np.full((N, 3), np.nan), np.ones(N, bool))
+        assert not bool(ok) and np.all(np.asarray(x) == 0)
+
+
+def test_float32_in_float32_out(specs, compute, batch):
+    pts, mask = batch[0][0].astype(np.float32), batch[1][0]
+    for spec in specs.values():
+        x, ok = compute(spec, pts, mask)
+        assert x.dtype == jnp.float32 and bool(ok)
+        x64, _ = compute(spec, pts.astype(np.float64), mask)
+        np.testing.assert_allclose(x, x64, atol=1e-4)
+
+
+def test_bad_input_raises_clear_errors(specs):
+    spec = specs["rolled_towel"]
+    with pytest.raises(ValueError, match=r"points must have shape \(\.\.\., N, 3\)"):
+        F.compute(spec, np.zeros((5, 2)), np.ones(5, bool))
+    with pytest.raises(ValueError, match="mask must have shape"):
+        F.compute(spec, np.zeros((2, 5, 3)), np.ones(5, bool))
+    with pytest.raises(ValueError, match="out of range for a point set of N=3"):
+        F.compute(F.make_spec("rolled_towel", pair=(0, 3)), np.zeros((3, 3)), np.ones(3, bool))
+    with pytest.raises(ValueError, match="unknown feature spec 'towel'; registered: rolled_towel"):
+        F.make_spec("towel")
+    with pytest.raises(TypeError, match="allowed overrides: pair"):
+        F.make_spec("rolled_towel", pairs=(0, 1))
+    with pytest.raises(TypeError, match="spec must be a FeatureSpec"):
+        F.compute("rolled_towel", np.zeros((3, 3)), np.ones(3, bool))
