@@ -348,8 +348,11 @@ def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
         batch = jax.device_put(batch, sharding)
         keys = jax.device_put(seed_keys(values["seed"]), sharding)
         out = jax.device_get(c.task.run(batch, keys))  # Task.run is jitted by its builder
+        if hasattr(out, "_asdict"):  # a NamedTuple of metrics
+            out = out._asdict()
         if not isinstance(out, Mapping):
-            raise SweepError(f"Task.run must return a dict of metrics, got {type(out).__name__}")
+            raise SweepError(f"Task.run must return a dict (or NamedTuple) of metrics, got "
+                             f"{type(out).__name__}")
         metrics = {}
         for name, arr in out.items():
             arr = np.asarray(arr)

@@ -143,6 +143,28 @@ def test_task_returning_wrong_shapes_gets_a_clear_error(tmp_path):
     with pytest.raises(SweepError, match="final_error"):
         run_sweep(toy_config(), build, tmp_path / "r", progress=False)
 
+    def build3d(structural):
+        return Task(ToyParams(), lambda p, k: {"dp": np.zeros((len(k), 4, 2))})
+
+    with pytest.raises(SweepError, match=r"only \(B,\) or \(B, T\)"):
+        run_sweep(toy_config(), build3d, tmp_path / "r3", progress=False)
+
+
+def test_task_may_return_a_namedtuple_of_metrics(tmp_path):
+    from typing import NamedTuple
+
+    from fogpr_jax.sweep import Task
+
+    class M(NamedTuple):
+        final_error: np.ndarray
+
+    def build(structural):
+        return Task(ToyParams(), lambda p, k: M(np.asarray(p.gp.sigma_rbf) * 2))
+
+    run_sweep(toy_config(), build, tmp_path / "r", progress=False)
+    d = to_numpy(load_results(tmp_path / "r"))
+    np.testing.assert_array_equal(d["final_error"], 2 * d["model.sigma_rbf"])
+
 
 def test_manifest_saves_config_versions_git_commit_and_seeds(full_run):
     out, _, _, _ = full_run
