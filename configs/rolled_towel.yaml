@@ -3,7 +3,7 @@
 # fogpr_jax.control.ControlParams, the scene's EnvParams). Sweep files in sweeps/ use it as base.
 name: rolled_towel
 task: rolled_towel
-backend: mjx
+backend: c
 steps: 300
 seeds: 8
 chunk_size: 32

@@ -2,7 +2,7 @@
 # studies. The embedded default of `fogpr run` (fogpr_jax/default_config.yaml) is a small version.
 name: synthetic
 task: synthetic
-backend: jax
+backend: c
 steps: 200
 seeds: 16
 chunk_size: 256

@@ -172,7 +172,8 @@ TASKS: list[str] = [
 TOP_LEVEL: dict[str, Field] = {
     "name": Field(str, None, doc="a label for the results", axis=False),
     "task": Field(str, "synthetic", doc="the scene/task to run (see fogpr_jax.config.TASKS)"),
-    "backend": Field(str, "mjx", choices=("jax", "mjx", "warp"), doc="simulation backend"),
+    "backend": Field(str, "c", choices=("c", "warp", "mjx"),
+                     doc="simulation backend (fogpr_jax.sim.load: MuJoCo C threads or Warp)"),
     "steps": Field(int, 200, lo=1, doc="control steps per rollout"),
     "seeds": Field(list, 4, doc="number of seeds n (seeds 0..n-1) or a list of ints", axis=False),
     "chunk_size": Field(int, 256, lo=1, doc="rollouts per compiled call (fits memory)", axis=False),

@@ -2,7 +2,7 @@
 # rope task (seconds on a laptop CPU); configs/synthetic.yaml is the same task at full size.
 name: quickstart
 task: synthetic
-backend: jax
+backend: c
 steps: 60
 seeds: 4
 chunk_size: 64

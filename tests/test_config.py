@@ -34,7 +34,7 @@ def test_resolve_splits_structural_and_numeric_and_counts_rollouts():
     assert spec.structural["model.kind"] == "fogpr"
     assert spec.structural["model.max_capacity"] == 300
     assert spec.structural["steps"] == 12
-    assert spec.structural["backend"] == "mjx"  # a default
+    assert spec.structural["backend"] == "c"  # a default
     assert dict(spec.numeric) == {"model.capacity": 200, "controller.max_speed": 0.02}
     assert [k for k, _ in spec.structural_axes] == ["model.kind"]
     assert [k for k, _ in spec.numeric_axes] == ["model.sigma_rbf", "controller.eta"]
