@@ -64,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(s, config_required=True)
     s.add_argument("--resume", action="store_true",
                    help="finish an interrupted sweep in --out (finished chunks are kept)")
+    s.add_argument("--dry-run", action="store_true",
+                   help="validate the config and print the plan; build and write nothing")
     rep = sub.add_parser("report", help="markdown table and PNG figures of a results directory")
     rep.add_argument("results", metavar="RESULTS_DIR")
     rep.add_argument("--out", metavar="DIR", help="where to write (default RESULTS_DIR/report)")
@@ -94,11 +96,27 @@ def _summary_table(out_dir: Path) -> str:
     return RP.markdown_table(rows, order)
 
 
+def _plan_text(spec) -> str:
+    combos = spec.combos()
+    n_chunks = -(-spec.n_numeric // spec.chunk_size)
+    lines = [f"task {spec.structural['task']!r}, {spec.structural['steps']} steps, "
+             f"seeds {list(spec.seeds)}"]
+    lines += [f"looped   {k}: {list(v)}" for k, v in spec.structural_axes]
+    lines += [f"vmapped  {k}: {list(v)}" for k, v in spec.numeric_axes]
+    lines.append(f"{len(combos)} structural combo(s) x {spec.n_numeric} rollouts = "
+                 f"{len(combos) * spec.n_numeric} rollouts in {len(combos) * n_chunks} chunks "
+                 f"of <= {spec.chunk_size}")
+    return "\n".join(lines)
+
+
 def _cmd_run(args, build_fn, sweep: bool) -> int:
     from fogpr_jax import config as C
     from fogpr_jax.sweep import run_sweep
 
     spec = C.resolve(_load(args))
+    if getattr(args, "dry_run", False):
+        print(_plan_text(spec))
+        return 0
     if args.out:
         out = Path(args.out)
     elif sweep:

@@ -96,6 +96,18 @@ def test_sweep_refuses_to_overwrite_and_resume_finishes_an_interrupted_sweep(cfg
     assert load_results(out).num_rows == 36
 
 
+def test_dry_run_prints_the_plan_and_builds_and_writes_nothing(cfg_file, tmp_path, capsys):
+    b = ToyBuilder()
+    rc = cli.main(["sweep", str(cfg_file), "--dry-run", "--set", "model.capacity=[100,200]",
+                   "--out", str(tmp_path / "r")], build_fn=b)
+    text = capsys.readouterr().out
+    assert rc == 0 and not b.builds and not (tmp_path / "r").exists()
+    assert "looped   model.kind: ['fogpr', 'linear']" in text
+    assert "vmapped  model.capacity: [100, 200]" in text
+    # 2 combos x (3 sigma x 2 eta x 2 M x 3 seeds = 36) = 72 rollouts, ceil(36/5) = 8 chunks each
+    assert "2 structural combo(s) x 36 rollouts = 72 rollouts in 16 chunks of <= 5" in text
+
+
 def test_report_writes_markdown_and_figures(cfg_file, tmp_path, capsys):
     out = tmp_path / "r"
     assert cli.main(["sweep", str(cfg_file), "--out", str(out), "--no-progress"],
