@@ -18,11 +18,8 @@ With ``distributed.enabled`` each process of a ``jax.distributed`` job runs the 
 
 from __future__ import annotations
 
-import copy
 import datetime as _dt
-import itertools
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -34,7 +31,7 @@ import yaml
 
 from fogpr_jax import config as _config
 from fogpr_jax import results as _results
-from fogpr_jax.config import ConfigError, SweepSpec
+from fogpr_jax.config import SweepSpec
 from fogpr_jax.progress import Progress
 
 __all__ = [
@@ -235,6 +232,8 @@ def _prepare_out_dir(out_dir: Path, spec: SweepSpec, combos: list[Combo], resume
         if not resume:
             raise SweepError(f"{out_dir} already holds results of this config; pass resume=True "
                              "(`fogpr sweep --resume`) to finish it, or choose another --out")
+        if not (out_dir / "config.yaml").is_file():  # killed between the two writes
+            _write_config_yaml(out_dir, spec)
         return
     if out_dir.exists() and any(out_dir.iterdir()):
         raise SweepError(f"{out_dir} exists and is not a results directory (no "
@@ -258,9 +257,13 @@ def _prepare_out_dir(out_dir: Path, spec: SweepSpec, combos: list[Combo], resume
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "devices": [str(d) for d in devices],
     }
+    _results.write_manifest(out_dir, manifest)
+    _write_config_yaml(out_dir, spec)
+
+
+def _write_config_yaml(out_dir: Path, spec: SweepSpec) -> None:
     _results.atomic_write_bytes(out_dir / "config.yaml",
                                 yaml.safe_dump(_plain(spec.source), sort_keys=False).encode())
-    _results.write_manifest(out_dir, manifest)
 
 
 def _plain(x):

@@ -1,7 +1,5 @@
 """Results I/O (fogpr_jax/results.py): atomic writes, loading, trace columns, status."""
 
-import os
-
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq

@@ -13,7 +13,7 @@ import yaml
 
 from fogpr_jax import config as C
 from fogpr_jax.results import load_manifest, load_results, to_numpy
-from fogpr_jax.sweep import SweepError, item_table, params_batch, run_sweep, batch_sharding
+from fogpr_jax.sweep import SweepError, item_table, params_batch, run_sweep
 
 from toy_task import KIND_OFFSET, ToyBuilder, ToyParams, toy_config, toy_reference, toy_rollout
 
