@@ -179,6 +179,10 @@ TOP_LEVEL: dict[str, Field] = {
     "chunk_size": Field(int, 256, lo=1, doc="rollouts per compiled call (fits memory)", axis=False),
     "output.dir": Field(str, "results", doc="results directory", axis=False),
     "output.traces": Field(bool, False, doc="save per-step traces (error-vs-time curves)"),
+    "output.trace_stride": Field(int, 1, lo=1, doc="keep every k-th step in traces"),
+    "metrics.tol": Field(float, None, lo=0.0, doc="success tolerance on the feature error "
+                                                  "(None: the task's default)"),
+    "metrics.success_window": Field(int, 10, lo=1, doc="final steps the error must stay < tol"),
     "distributed.enabled": Field(bool, False, doc="call jax.distributed.initialize", axis=False),
     "distributed.coordinator_address": Field(str, None, doc="host:port of process 0", axis=False),
     "distributed.num_processes": Field(int, None, lo=1, axis=False),
@@ -209,7 +213,9 @@ register_section(Section("model", "gp", {
                          doc="how FO-GPR replaces a forgotten entry in A_inv"),
     "dtype": Field(str, "float64", choices=("float64", "float32")),
 }, params_class="fogpr_jax.gp:GPParams"))
-register_section(Section("controller", "ctrl", {}, params_class="fogpr_jax.control:ControlParams"))
+register_section(Section("controller", "ctrl", {
+    "sample": Field(bool, True, doc="sample the command (exploration) or use the predictive mean"),
+}, params_class="fogpr_jax.control:ControlParams"))
 register_section(Section("env", "env", {
     "overrides": Field(dict, {}, doc="scene overrides (grid size, ...) passed to the scene builder",
                        axis=False),
