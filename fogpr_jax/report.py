@@ -184,8 +184,11 @@ def heatmap_figure(data: Mapping[str, np.ndarray], x: str, y: str | None, metric
         cells.append(grid(data, x, y, metric, w))
     finite = np.concatenate([z[np.isfinite(z)] for _, _, z in cells])
     vmin, vmax = (0.0, 1.0) if is_rate else ((finite.min(), finite.max()) if finite.size else (0, 1))
+    import matplotlib
+
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.85")  # grey: no successful rollout
     for ax, fv, (xs, ys, Z) in zip(axs, facets, cells):
-        im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis", vmin=vmin, vmax=vmax)
+        im = ax.imshow(Z, origin="lower", aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax)
         ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:g}" if isinstance(v, float) else str(v) for v in ys]
                       if y else [""])
@@ -194,7 +197,7 @@ def heatmap_figure(data: Mapping[str, np.ndarray], x: str, y: str | None, metric
             ax.set_ylabel(_label(y))
         for (j, i), v in np.ndenumerate(Z):
             ax.text(i, j, "–" if np.isnan(v) else f"{v:.2g}", ha="center", va="center",
-                    color="w" if (np.isnan(v) or v < (vmin + vmax) / 2) else "k", fontsize=8)
+                    color="k" if (np.isnan(v) or v >= (vmin + vmax) / 2) else "w", fontsize=8)
         if facet:
             ax.set_title(f"{_label(facet)} = {fv}")
     fig.colorbar(im, ax=list(axs), label=_label(metric))
