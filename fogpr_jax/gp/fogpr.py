@@ -84,6 +84,28 @@ def _tiny(dtype):
     return 1e3 * jnp.finfo(dtype).tiny ** 0.5
 
 
+def _materialize(live, *vecs):
+    """Return ``vecs`` computed once, as the rows of a tiny product with a runtime identity.
+
+    XLA never fuses a dot into its consumers, so what feeds the (M, M) update loop is computed
+    once instead of per element (slices of A, selects, guard logic: 3-5x slower), and no reader
+    of A is left to run after the loop, so A is updated in place instead of copied every step.
+    ``live`` is any traced boolean that is True (it keeps the identity from being folded).
+    """
+    V = jnp.stack(vecs, axis=0)
+    eye = jnp.eye(V.shape[0], dtype=V.dtype) * live
+    return tuple(eye @ V)
+
+
+def _rank_update(A, live, *pairs):
+    """A + Σ_k l_k r_kᵀ in one elementwise pass over A (see :func:`_materialize`)."""
+    V = _materialize(live, *(v for pair in pairs for v in pair))
+    out = A
+    for k in range(len(pairs)):
+        out = out + V[2 * k][:, None] * V[2 * k + 1][None, :]
+    return out
+
+
 def fogpr(
     max_capacity: int = 300,
     dim_x: int = 6,
@@ -159,14 +181,16 @@ def fogpr(
         # Old column of K at slot i (zero while growing): for row sums and the rank-2 form.
         k_old = jnp.where(others & full, rbf_vector(state.X, state.X[i], sig_rbf), 0)
         A = state.A_inv
-        g = A[:, i] * full  # A⁻¹ e_i (zero column while growing)
+        d = b - k_old  # new minus old column of A at slot i (rank-2 form); b while growing
+        Av = A @ (d if rank2 else b)  # the one read of A before the update pass
+        live = state.count >= 0
+        g, Av = _materialize(live, A[i] * full, Av)  # g = A⁻¹ e_i (a row: A⁻¹ is symmetric)
         r = g[i]
         r_ok = jnp.isfinite(r) & (r > tiny)
         r_safe = jnp.where(full & r_ok, r, 1)
 
         if not rank2:
-            Ab = A @ b
-            u = Ab - g * (jnp.dot(g, b) / r_safe)
+            u = Av - g * (jnp.dot(g, b) / r_safe)
             u = jnp.where(at_i, 0, u)
             s = c - jnp.dot(b, u)
             ok_g = jnp.isfinite(s) & (s > tiny) & (r_ok | ~full)
@@ -174,14 +198,13 @@ def fogpr(
             z = jnp.where(at_i, -1, u)
             a1 = jnp.where(ok & full, -1 / r_safe, 0)
             a2 = jnp.where(ok, 1 / jnp.where(ok, s, 1), 0)
-            A_new = A + a1 * jnp.outer(g, g) + a2 * jnp.outer(z, z)
+            A_new = _rank_update(A, live, (a1 * g, g), (a2 * z, z))
         else:
             # Growth: block formula (a2 z zᵀ). Full: rank-2 replacement with d = b − k_old.
-            h = A @ (b - k_old)
+            h = Av
             u = jnp.where(at_i, 0, h)
             s = c - jnp.dot(b, u)
-            gd = jnp.dot(g, b - k_old)
-            c00, c01, c11 = r, 1 + gd, jnp.dot(b - k_old, h)
+            c00, c01, c11 = r, 1 + jnp.dot(g, d), jnp.dot(d, h)
             det = c00 * c11 - c01 * c01
             ok_grow = jnp.isfinite(s) & (s > tiny)
             ok_rep = jnp.isfinite(det) & (jnp.abs(det) > tiny * tiny)
@@ -195,8 +218,8 @@ def fogpr(
             a_gg = jnp.where(ok & full, -c11 / det_safe, 0)
             a_gq = jnp.where(ok & full, c01 / det_safe, 0)
             a_qq = jnp.where(ok, jnp.where(full, -c00 / det_safe, 1 / s_safe), 0)
-            A_new = A + a_gg * jnp.outer(g, g) + a_gq * (jnp.outer(g, q) + jnp.outer(q, g))
-            A_new = A_new + a_qq * jnp.outer(q, q)
+            # c11 g gᵀ − c01 (g qᵀ + q gᵀ) + c00 q qᵀ = (a_gg g + a_gq q) gᵀ + (a_gq g + a_qq q) qᵀ
+            A_new = _rank_update(A, live, (a_gg * g + a_gq * q, g), (a_gq * g + a_qq * q, q))
 
         stays = others
         rowsum = jnp.where(stays, state.rowsum + b - k_old, 0)
