@@ -106,3 +106,22 @@ def test_write_report_writes_markdown_and_pngs_of_the_sweep(sweep_dir, tmp_path)
     vals = [c.strip() for c in row.split("|")]
     ref = np.mean([x["success"] for x in _ref("fogpr", 0.6, 0.5, 100)])
     assert float(vals[cols.index("success")]) == pytest.approx(ref, abs=1e-3)
+
+
+def test_a_sweep_over_one_axis_gets_one_row_heatmaps_and_no_axes_gets_curves(tmp_path):
+    one = tmp_path / "one"
+    run_sweep(toy_config(axes={"controller.eta": [0.25, 0.5]}), ToyBuilder(), one, progress=False)
+    files = RP.write_report(one)
+    assert sorted(p.name for p in files.figures) == ["curves_error_trace.png",
+                                                     "heatmap_conv_steps.png", "heatmap_success.png"]
+    data, _ = RP.load(one)
+    xs, ys, Z = RP.grid(data, "controller.eta", None, "success")
+    ref = [np.mean([toy_reference(0.6, e, 200, 0.0, sd, STEPS, 0.0)["success"] for sd in SEEDS])
+           for e in (0.25, 0.5)]
+    assert xs == [0.25, 0.5] and ys == [None] and Z.shape == (1, 2)
+    np.testing.assert_allclose(Z[0], ref)
+    none = tmp_path / "none"
+    run_sweep(toy_config(axes={}), ToyBuilder(), none, progress=False)
+    files = RP.write_report(none)
+    assert [p.name for p in files.figures] == ["curves_error_trace.png"]
+    assert "| 3 |" in files.markdown.read_text()  # one summary row of n = 3 seeds
