@@ -29,7 +29,8 @@ def brute_contribution(state, params):
 
 
 @pytest.mark.parametrize("kind", ["max_rowsum", "oldest", "min_contribution"])
-def test_each_full_step_replaces_the_brute_force_choice(kind, stream):
+def test_each_full_step_replaces_the_brute_force_choice(kind, stream, oracle):
+    exact_from_state = oracle
     model = gp.fogpr(max_capacity=M, dim_x=D, dim_y=P, forgetting=kind)
     params = gp.GPParams(sigma_n=1e-2, capacity=M)
     X, Y = stream(M + 40, step=0.2, seed=3)
@@ -49,6 +50,10 @@ def test_each_full_step_replaces_the_brute_force_choice(kind, stream):
         changed = np.flatnonzero(np.any(np.asarray(s_next.X) != np.asarray(s.X), axis=1))
         assert changed.tolist() == [expect]
         s = s_next
+    # whatever was forgotten, the prediction is still the exact GP on the points kept
+    xq = X[-1] + 0.05
+    mean, _ = model.predict(s, params, xq)
+    np.testing.assert_allclose(mean, exact_from_state(s, params, xq)[0], rtol=1e-8)
     if kind == "oldest":  # the stored set is the last M inputs
         got = np.asarray(s.X)[np.argsort(np.asarray(s.t_in))]
         np.testing.assert_array_equal(got, X[-M:])
