@@ -13,7 +13,11 @@ For controller tests and quick sweeps that need a smooth, nonlinear, *known* def
 with rest length :math:`L` (``rope_length``), sag gain :math:`s` (``sag_gain``) and softness
 :math:`\beta` (``softness``). The centroid depends nonlinearly on the grippers through ``h``,
 so the rolled-towel features (centroid, end-to-end distance) are a smooth nonlinear map of the
-6-D gripper position. It follows the same contract as the MuJoCo scenes (``reset``/``step``/
+6-D gripper position. The default feature is the positions of two interior points (the
+peg-in-hole spec, 6-D): a square, locally invertible map. The rolled-towel feature (4-D from 6-D)
+is redundant: gripper motions that rotate the chord about its midpoint leave it unchanged, and an
+interpolating GP learns those null-space motions as a non-zero command at the goal (a drift that
+the linear baseline, a least-squares fit, averages away). It follows the same contract as the MuJoCo scenes (``reset``/``step``/
 ``observe``), so the rollout engine treats it as any other scene.
 """
 
@@ -24,7 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-__all__ = ["SyntheticParams", "SyntheticState", "Obs", "SyntheticEnv", "make_synthetic", "rope_points"]
+__all__ = ["FEATURES", "SyntheticParams", "SyntheticState", "Obs", "SyntheticEnv", "make_synthetic", "rope_points"]
 
 
 class SyntheticParams(NamedTuple):
@@ -124,24 +128,37 @@ class SyntheticEnv(NamedTuple):
         return rope_points(state.grippers, params, self.n_points)[jnp.asarray(self.feedback_idx)]
 
 
-def make_synthetic(n_points: int = 16, n_feedback: int = 8, max_step: float = 0.01) -> SyntheticEnv:
+FEATURES = ("two_points", "rolled_towel")
+
+
+def make_synthetic(
+    n_points: int = 16, n_feedback: int = 8, max_step: float = 0.01, feature: str = "two_points"
+) -> SyntheticEnv:
     """The synthetic rope scene.
 
     Args:
       n_points: points on the rope (the object's cloud).
       n_feedback: evenly spaced feedback points among them (the first and last are the ends).
       max_step: largest gripper displacement per control step (metres).
+      feature: "two_points" (positions of two interior feedback points, 6-D, the default) or
+        "rolled_towel" (centroid and end-to-end distance, 4-D, redundant).
     """
-    if n_feedback < 2 or n_feedback > n_points:
-        raise ValueError(f"n_feedback must be in [2, n_points={n_points}], got {n_feedback}")
+    if n_feedback < 4 or n_feedback > n_points:
+        raise ValueError(f"n_feedback must be in [4, n_points={n_points}], got {n_feedback}")
+    if feature not in FEATURES:
+        raise ValueError(f"feature must be one of {FEATURES}, got {feature!r}")
     idx = tuple(int(round(i * (n_points - 1) / (n_feedback - 1))) for i in range(n_feedback))
     return SyntheticEnv(
         name="synthetic",
         n_grippers=2,
         n_points=n_points,
         feedback_idx=idx,
-        feature="rolled_towel",
-        feature_kwargs={"pair": (0, n_feedback - 1)},
+        feature="peg_in_hole" if feature == "two_points" else "rolled_towel",
+        feature_kwargs=(
+            {"points": (n_feedback // 4, n_feedback - 1 - n_feedback // 4)}
+            if feature == "two_points"
+            else {"pair": (0, n_feedback - 1)}
+        ),
         control_dt=1.0 / 30.0,
         max_step=max_step,
         start_grippers=((-0.15, 0.0, 0.3), (0.15, 0.0, 0.3)),

@@ -68,3 +68,5 @@ def test_observation_noise_and_dropout_have_the_configured_statistics():
 def test_bad_feedback_count_is_rejected_with_a_clear_message():
     with pytest.raises(ValueError, match="n_feedback"):
         make_synthetic(n_points=4, n_feedback=9)
+    with pytest.raises(ValueError, match="feature"):
+        make_synthetic(feature="hue")

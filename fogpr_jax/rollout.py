@@ -1,0 +1,214 @@
+r"""The rollout engine: one ``lax.scan`` joining scene, features and controller.
+
+Each control step::
+
+    obs  = env.observe(state)                 # feedback points (noise, dropout)
+    x    = C(obs.feedback)                    # features (float64 from here on)
+    ctrl, dp = controller.step(ctrl, x, x_goal)   # learn from the last move, then act
+    state = env.step(state, dp)               # grippers move (through the robot's IK), physics
+
+The whole episode is one jitted function of ``(params, key)``; ``jax.vmap`` over both runs many
+worlds, seeds and parameter settings in one compiled program (see :func:`batched`). A seed fully
+determines a rollout.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from fogpr_jax import features as features_lib
+from fogpr_jax.control.servo import ControlParams, ServoParams, servo
+
+__all__ = ["RolloutParams", "Metrics", "Trace", "Rollout", "make_rollout", "batched"]
+
+
+class RolloutParams(NamedTuple):
+    """All numeric settings of a rollout (vmappable): model, controller and scene."""
+
+    gp: Any
+    ctrl: ControlParams
+    env: Any
+
+
+class Metrics(NamedTuple):
+    """Per-rollout results (scalars; leading batch axes under vmap).
+
+    Attributes:
+      success: the true feature error stayed below ``tol`` for the last ``success_window`` steps.
+      final_error: true feature error ``||x - x_goal||`` after the last step.
+      initial_error: the error before the first step.
+      steps_to_converge: steps until the error entered ``tol`` for good (``n_steps`` if never).
+      effort: sum over steps of the commanded gripper displacement norm (metres).
+      sim_failed: the scene became non-finite and was frozen.
+      gp_guard: numerical recoveries in the model (pivot/Schur guards).
+      gp_skipped: observations the model skipped (non-finite input).
+      lost_frac: mean fraction of feedback points lost over the episode.
+    """
+
+    success: jax.Array
+    final_error: jax.Array
+    initial_error: jax.Array
+    steps_to_converge: jax.Array
+    effort: jax.Array
+    sim_failed: jax.Array
+    gp_guard: jax.Array
+    gp_skipped: jax.Array
+    lost_frac: jax.Array
+
+
+class Trace(NamedTuple):
+    """Per-step records, every ``stride`` steps: (T // stride, ...)."""
+
+    error: jax.Array     # true feature error
+    dp: jax.Array        # (dim_y,) command
+    var: jax.Array       # predictive variance at the query
+    lost: jax.Array      # (n_feedback,) bool: feedback points lost in that observation
+
+
+class _Carry(NamedTuple):
+    env: Any
+    ctrl: Any
+    key: jax.Array
+    effort: jax.Array
+    lost: jax.Array
+    last_bad: jax.Array  # last step index at which the error was >= tol (-1: none yet)
+
+
+class Rollout(NamedTuple):
+    """``run(params, key) -> (Metrics, Trace)`` for one world; ``default_params()``."""
+
+    run: Callable[[RolloutParams, jax.Array], tuple[Metrics, Trace]]
+    default_params: Callable[[], RolloutParams]
+    n_steps: int
+    stride: int
+
+
+def make_rollout(
+    env,
+    model,
+    *,
+    n_steps: int,
+    tol: float,
+    stride: int = 1,
+    success_window: int = 10,
+    sample: bool = True,
+    gp_params=None,
+) -> Rollout:
+    """Build the rollout of ``model``'s controller on ``env``.
+
+    Args:
+      env: a scene (``fogpr_jax.sim.load(...)``): ``reset``, ``step``, ``observe``,
+        ``default_params``, ``feature``/``feature_kwargs``, ``n_grippers``, ``max_step``.
+      model: a ``fogpr_jax.gp.Model`` with ``dim_x`` = the scene's feature size and
+        ``dim_y = 3 * env.n_grippers``.
+      n_steps: control steps per episode (static).
+      tol: success tolerance on the feature error (feature units).
+      stride: keep every ``stride``-th step in the trace; must divide ``n_steps``.
+      success_window: steps at the end the error must stay below ``tol``.
+      sample: sample the command (exploration) or use the predictive mean.
+      gp_params: default model params (``fogpr_jax.gp.GPParams()`` if None).
+
+    Returns:
+      A :class:`Rollout`.
+    """
+    if n_steps < 1 or stride < 1 or n_steps % stride:
+        raise ValueError(f"stride ({stride}) must be >= 1 and divide n_steps ({n_steps})")
+    if not 1 <= success_window <= n_steps:
+        raise ValueError(f"success_window must be in [1, n_steps={n_steps}], got {success_window}")
+    spec = features_lib.make_spec(env.feature, **dict(env.feature_kwargs))
+    if spec.dim != model.dim_x:
+        raise ValueError(
+            f"the scene's feature '{env.feature}' is {spec.dim}-D but the model has dim_x="
+            f"{model.dim_x}; build the model with dim_x={spec.dim}"
+        )
+    ctrl = servo(model, env.n_grippers, sample=sample)
+    dtype = getattr(model, "dtype", None) or jnp.float64
+    true_feedback = getattr(env, "true_feedback", None)
+
+    def feats(points, mask):
+        x, valid = features_lib.compute(spec, points, mask)
+        return x.astype(dtype), valid
+
+    def default_params() -> RolloutParams:
+        from fogpr_jax import gp as gp_lib
+
+        return RolloutParams(
+            gp=gp_params if gp_params is not None else gp_lib.GPParams(),
+            ctrl=ControlParams(max_speed=env.max_step),
+            env=env.default_params(),
+        )
+
+    def error_of(env_state, p_env, x_goal):
+        if true_feedback is not None:
+            pts = true_feedback(env_state, p_env)
+            x_true, _ = feats(pts, jnp.ones(pts.shape[:1], bool))
+        else:  # scenes without a noise-free view: the observed features
+            obs = env.observe(env_state, p_env._replace(noise_std=0.0, dropout_prob=0.0),
+                              jax.random.PRNGKey(0))
+            x_true, _ = feats(obs.feedback, obs.feedback_mask)
+        return jnp.linalg.norm(x_true - x_goal)
+
+    def run(params: RolloutParams, key) -> tuple[Metrics, Trace]:
+        k_reset, k_loop = jax.random.split(key)
+        env_state = env.reset(k_reset, params.env)
+        gp_mask = jnp.ones(env_state.goal_points.shape[:1], bool)
+        x_goal, _ = feats(env_state.goal_points, gp_mask)
+        sp = ServoParams(gp=params.gp, ctrl=params.ctrl)
+        e0 = error_of(env_state, params.env, x_goal)
+
+        def one_step(carry: _Carry, t):
+            key, k_obs, k_ctrl = jax.random.split(carry.key, 3)
+            obs = env.observe(carry.env, params.env, k_obs)
+            x, valid = feats(obs.feedback, obs.feedback_mask)
+            ctrl_state, dp = ctrl.step(carry.ctrl, sp, x, x_goal, k_ctrl, valid)
+            env_state = env.step(carry.env, params.env, dp.reshape(env.n_grippers, 3))
+            err = error_of(env_state, params.env, x_goal)
+            lost = ~obs.feedback_mask
+            new = _Carry(
+                env=env_state,
+                ctrl=ctrl_state,
+                key=key,
+                effort=carry.effort + jnp.linalg.norm(dp),
+                lost=carry.lost + jnp.mean(lost),
+                last_bad=jnp.where(err >= tol, t.astype(jnp.int32), carry.last_bad),
+            )
+            return new, Trace(err, dp, ctrl_state.var, lost)
+
+        def strided(carry, t0):
+            carry, tr = jax.lax.scan(one_step, carry, t0 + jnp.arange(stride))
+            return carry, jax.tree.map(lambda a: a[-1], tr)
+
+        carry = _Carry(
+            env=env_state,
+            ctrl=ctrl.init(sp),
+            key=k_loop,
+            effort=jnp.zeros((), dtype),
+            lost=jnp.zeros((), dtype),
+            last_bad=jnp.asarray(-1, jnp.int32),
+        )
+        carry, trace = jax.lax.scan(strided, carry, jnp.arange(0, n_steps, stride))
+        final_err = error_of(carry.env, params.env, x_goal)
+        ms = carry.ctrl.model
+        metrics = Metrics(
+            success=(carry.last_bad < n_steps - success_window) & ~carry.env.failed,
+            final_error=final_err,
+            initial_error=e0,
+            steps_to_converge=(carry.last_bad + 1).astype(jnp.int32),
+            effort=carry.effort,
+            sim_failed=carry.env.failed,
+            gp_guard=jnp.asarray(ms.n_guard, jnp.int32),
+            gp_skipped=jnp.asarray(ms.n_skipped, jnp.int32),
+            lost_frac=carry.lost / n_steps,
+        )
+        return metrics, trace
+
+    return Rollout(run=run, default_params=default_params, n_steps=n_steps, stride=stride)
+
+
+def batched(rollout: Rollout, params_axes=0) -> Callable:
+    """``jit(vmap(run))`` over (params, keys): ``params_axes`` is a pytree prefix of in_axes
+    (0 for batched leaves, None for shared ones)."""
+    return jax.jit(jax.vmap(rollout.run, in_axes=(params_axes, 0)))
