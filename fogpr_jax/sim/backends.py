@@ -10,8 +10,11 @@ in both backends, so they agree to solver tolerance.
   flattens the batch and calls a persistent multi-threaded ``mujoco.rollout.Rollout`` once
   with ``nstep = substeps``. Material randomisation: the host keeps one ``MjModel`` copy per
   world and writes the scaled fields into it before the call (C models cannot be vmapped).
-* Warp: ``mjx.step`` of an ``mjx.put_model(m, impl="warp")`` model in a ``fori_loop``; material
-  scales are applied functionally to the model pytree (so they vmap like any array).
+* Warp: ``mjx.step`` of an ``mjx.put_model(m, impl="warp")`` model in a ``fori_loop``. MuJoCo
+  Warp holds flex stiffness/bending/damping as static (unbatchable) arrays, and scaling the
+  batchable ``body_mass`` alone leaves derived constants (``dof_M0``, ``efm0_L``) stale — measured
+  2.5 cm off after 1 s — so material scales are not randomisable per world there: vary the
+  scene config (``young=``, ``mass=``...) instead, one model per value (a structural axis).
 """
 
 from __future__ import annotations
@@ -35,7 +38,6 @@ __all__ = [
     "CRollout",
     "c_physics_step",
     "warp_model",
-    "warp_apply_material",
     "warp_physics_step",
 ]
 
@@ -109,6 +111,7 @@ class CRollout:
         self._mat: np.ndarray | None = None
         self._lock = threading.Lock()
         self._vb = _flex_bodies(model)
+        self._scratch = mujoco.MjData(model)
         self._base_fields = dict(
             flex_stiffness=model.flex_stiffness.copy(),
             flex_bending=model.flex_bending.copy(),
@@ -125,6 +128,10 @@ class CRollout:
         m.flex_damping[:] = b["flex_damping"] * damp
         m.body_mass[self._vb] = b["body_mass"] * mass
         m.body_inertia[self._vb] = b["body_inertia"] * mass
+        # Derived constants (dof_M0, invweights, the discrete integrator's M+K factor efm0_L)
+        # depend on mass and stiffness: recompute them, or the physics is silently wrong.
+        # With this the model equals MuJoCo's own compile of the scaled material (tested).
+        mujoco.mj_setConst(m, self._scratch)
 
     def models_for(self, mat: np.ndarray) -> list[mujoco.MjModel]:
         """One model per world with the material scales ``mat`` (B, 4) written in."""
@@ -194,26 +201,15 @@ def warp_model(m: mujoco.MjModel):
             "backend='warp' needs warp-lang: pip install 'fogpr_jax[warp]' (warp-lang==1.18.0), "
             "or use backend='c'"
         ) from e
+    # MuJoCo Warp has no auto-reset and rejects the flag that disables it (the C scenes set it
+    # so that a diverging world shows up as non-finite instead of silently resetting).
+    m = copy.copy(m)
+    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET.value)
     return mjx.put_model(m, impl="warp"), mjx.make_data(m, impl="warp")
 
 
-def warp_apply_material(mx, base_mx, flex_bodies: np.ndarray, mat: Material):
-    """Functional material scaling of an MJX-Warp model (vmappable over ``mat``)."""
-    impl = base_mx._impl
-    f = lambda x, s: (x * s).astype(x.dtype)  # noqa: E731
-    vb = jnp.asarray(flex_bodies)
-    new_impl = impl.replace(
-        flex_stiffness=f(impl.flex_stiffness, mat.young_scale),
-        flex_bending=f(impl.flex_bending, mat.young_scale * mat.bend_scale),
-        flex_damping=f(impl.flex_damping, mat.damping_scale),
-    )
-    mass = base_mx.body_mass.at[vb].set(f(base_mx.body_mass[vb], mat.mass_scale))
-    inertia = base_mx.body_inertia.at[vb].set(f(base_mx.body_inertia[vb], mat.mass_scale))
-    return mx.replace(_impl=new_impl, body_mass=mass, body_inertia=inertia)
-
-
 def warp_physics_step(mx, d0, layout: StateLayout, physics: jax.Array, ctrl: jax.Array) -> jax.Array:
-    """Traceable MJX-Warp step with the same contract as :func:`c_physics_step` (material applied to ``mx``)."""
+    """Traceable MJX-Warp step with the same contract as :func:`c_physics_step` (no material input)."""
     from mujoco import mjx
 
     L = layout

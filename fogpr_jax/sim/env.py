@@ -31,11 +31,13 @@ Precision: the physics vector has JAX's default float dtype at ``load`` time (fl
 Observations have the same dtype as the state; the caller casts for the GP.
 
 Materials / domain randomisation: ``EnvParams`` carries the material scales (Young's modulus,
-bending, damping, mass). Warp applies them functionally to the MJX model inside ``step`` (so
-``vmap`` over params randomises per world; :meth:`Env.model_batch` returns the explicit
-``(model_batch, in_axes)``). The C backend cannot vmap an ``MjModel``: its host side keeps one
-model copy per world and writes the scaled fields into it before each ``rollout`` call (only
-when they changed).
+bending, damping, mass). The C backend cannot vmap an ``MjModel``: its host side keeps one
+model copy per world, writes the scaled fields into it and re-derives the model constants
+(``mj_setConst``) before the ``rollout`` call whenever they changed; the result equals
+MuJoCo's own compile of the scaled material (tested). MJX-Warp keeps flex stiffness as static,
+unbatchable arrays, so there is no ``(model_batch, in_axes)`` for materials: Warp needs the
+scales at 1 (checked in ``reset``) and takes the material from the scene config — a
+structural axis, one env per material (:meth:`Env.model_batch` explains this in its error).
 
 Failure: a world whose physics becomes non-finite (or whose speed exceeds ``max_speed``) is
 flagged ``failed`` and frozen at its last good state; other worlds are unaffected.
@@ -185,18 +187,18 @@ class Env:
         )
 
     def model_batch(self, params: EnvParams):
-        """``(mjx_model_batch, in_axes)`` for batched ``params`` (Warp only): the explicit form
-        of the per-world material randomisation that ``step`` otherwise applies itself."""
-        mx, _ = self._warp
-        mat = _material(params)
-        vb = np.unique(self.model.flex_vertbodyid)
-        batch = jax.vmap(lambda m_: backends.warp_apply_material(mx, mx, vb, m_))(mat)
-        in_axes = jax.tree.map(lambda x: None, mx)
-        in_axes = in_axes.replace(
-            body_mass=0, body_inertia=0,
-            _impl=in_axes._impl.replace(flex_stiffness=0, flex_bending=0, flex_damping=0),
+        """``(model_batch, in_axes)`` for per-world materials: not available, see below.
+
+        MuJoCo Warp keeps flex stiffness, bending and damping as static arrays, and a batched
+        ``body_mass`` without its derived constants gives wrong physics, so MJX-Warp cannot
+        randomise these materials per world. The C backend randomises them through
+        ``EnvParams`` (per-world model copies on the host). For Warp, loop over configs.
+        """
+        raise NotImplementedError(
+            "per-world material randomisation is not supported by MJX-Warp (flex stiffness is "
+            "static there); use backend='c' with EnvParams.young_scale/..., or build one Warp env "
+            "per material with sim.load(name, backend='warp', young=..., mass=...)"
         )
-        return batch, in_axes
 
     # ---- dynamics
     def _physics_step(self, physics, grip_old, grip_new, params, model=None):
@@ -210,9 +212,7 @@ class Env:
         if self.backend == "c":
             return backends.c_physics_step(self._c, physics, ctrl, jnp.stack(mat))
         mx, d0 = self._warp
-        vb = np.unique(self.model.flex_vertbodyid)
-        mx_w = model if model is not None else backends.warp_apply_material(mx, mx, vb, mat)
-        return backends.warp_physics_step(mx_w, d0, L, physics, ctrl)
+        return backends.warp_physics_step(mx if model is None else model, d0, L, physics, ctrl)
 
     def _check(self, physics):
         L = self.layout
@@ -227,7 +227,7 @@ class Env:
           params: :class:`EnvParams`.
           dp: (n_grippers, 3) desired gripper displacement [m]; each row is clipped to
             ``max_step`` (and, with the robot, to what the IK reaches).
-          model: optional MJX-Warp model (e.g. one slice of :meth:`model_batch`); C ignores it.
+          model: optional MJX-Warp model to step instead of ``env.mjx_model``; C ignores it.
         Returns:
           the next state; a failed world stays frozen.
         """
@@ -271,6 +271,8 @@ class Env:
           :class:`EnvState` at the start, with ``goal_points`` (n_feedback, 3).
         """
         c = self.config
+        if self.backend == "warp":
+            jax.debug.callback(_check_warp_material, jnp.stack(_material(params)))
         k_dir, k_len = jax.random.split(key)
         d = jax.random.normal(k_dir, (self.n_grippers, 3), self.dtype)
         d = d / jnp.linalg.norm(d, axis=-1, keepdims=True)
@@ -312,6 +314,15 @@ class Env:
         mask = jax.random.uniform(k_d, (self.n_points,), x.dtype) >= params.dropout_prob
         fb = jnp.asarray(self.feedback_idx)
         return Obs(points=x, mask=mask, feedback=x[fb], feedback_mask=mask[fb])
+
+
+def _check_warp_material(mat) -> None:
+    if not np.allclose(np.asarray(mat), 1.0):
+        raise ValueError(
+            "backend='warp' cannot vary young/bend/damping/mass scales per world (MuJoCo Warp keeps "
+            "flex stiffness static); set them to 1 and pass the material to sim.load(..., young=...), "
+            "or use backend='c'"
+        )
 
 
 def _material(params: EnvParams) -> backends.Material:

@@ -86,8 +86,8 @@ class SceneConfig:
     timestep: float = 0.002
     substeps: int = 20
     max_step: float = 0.01
-    goal_steps: int = 10
-    goal_settle: int = 5
+    goal_steps: int = 20
+    goal_settle: int = 10
     goal_bias: tuple = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     goal_magnitude: float = 0.05
     noise_std: float = 0.0

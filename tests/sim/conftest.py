@@ -23,3 +23,9 @@ def small_overrides(name: str) -> dict:
 def small_c_envs():
     """name -> small C-backend Env for every registered physical scene."""
     return {n: sim.load(n, backend="c", **small_overrides(n)) for n in sim.SCENE_NAMES}
+
+
+@pytest.fixture(scope="session")
+def small():
+    """Function name -> the small-scene overrides used throughout the sim tests."""
+    return small_overrides

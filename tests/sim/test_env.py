@@ -93,16 +93,36 @@ def test_c_backend_step_matches_plain_mj_step_loop(small_c_envs, young_scale):
     np.testing.assert_allclose(np.asarray(s.physics), ref, atol=1e-9, rtol=0)
 
 
-def test_material_scale_equals_recompiled_youngs_modulus(small_c_envs):
-    """young_scale=2 on the base model is MuJoCo's own compile of E' = 2E (stiffness ∝ E)."""
+@pytest.mark.parametrize(
+    "field, scale_idx", [("young", 0), ("damping", 2), ("mass", 3)], ids=["young", "damping", "mass"]
+)
+def test_material_scale_equals_mujocos_compile_of_the_scaled_material(small_c_envs, field, scale_idx):
+    """A per-world scale k written into the C model equals compiling the scene with k·value."""
     env = small_c_envs["plastic_sheet"]
-    m2, _, _ = sim.scenes.build(env.config.replace(young=2 * env.config.young))
-    pool = backends.CRollout(env.model, env.config.substeps, 1)
-    scaled = pool.models_for(np.array([[2.0, 1.0, 1.0, 1.0]]))[0]
-    np.testing.assert_allclose(scaled.flex_stiffness, m2.flex_stiffness, rtol=1e-12)
-    np.testing.assert_allclose(scaled.flex_bending, m2.flex_bending, rtol=1e-12)
-    # and the base model is untouched
-    np.testing.assert_allclose(env.model.flex_stiffness, m2.flex_stiffness / 2, rtol=1e-12)
+    k = 2.5
+    ref, _, _ = sim.scenes.build(env.config.replace(**{field: k * getattr(env.config, field)}))
+    mat = np.ones((1, 4))
+    mat[0, scale_idx] = k
+    scaled = backends.CRollout(env.model, env.config.substeps, 1).models_for(mat)[0]
+    checked = 0
+    for name in dir(ref):
+        a = getattr(ref, name)
+        if name.startswith("_") or not isinstance(a, np.ndarray) or a.dtype.kind != "f":
+            continue
+        np.testing.assert_allclose(getattr(scaled, name), a, rtol=1e-9, atol=1e-12, err_msg=name)
+        checked += 1
+    assert checked > 50
+    # the env's own model is untouched
+    base, _, _ = sim.scenes.build(env.config)
+    np.testing.assert_array_equal(env.model.flex_stiffness, base.flex_stiffness)
+    np.testing.assert_array_equal(env.model.body_mass, base.body_mass)
+
+
+def test_bend_scale_scales_only_the_bending_stiffness(small_c_envs):
+    env = small_c_envs["plastic_sheet"]
+    scaled = backends.CRollout(env.model, env.config.substeps, 1).models_for(np.array([[1.0, 4.0, 1.0, 1.0]]))[0]
+    np.testing.assert_allclose(scaled.flex_bending, 4 * env.model.flex_bending, rtol=1e-12)
+    np.testing.assert_array_equal(scaled.flex_stiffness, env.model.flex_stiffness)
 
 
 def test_vmapped_batch_equals_each_world_alone(small_c_envs):
