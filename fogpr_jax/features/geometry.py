@@ -26,8 +26,9 @@ and the normal is the eigenvector of λ0, flipped so that ``n · (viewpoint − 
 
 Memory: per-point neighbourhoods of all N points need the N×N distances. They are computed in row
 blocks of ``max(1, block // N)`` queries (``lax.map`` with ``batch_size``), so memory is
-O(block) per point set instead of O(N²) (N = 5000: 5000² float64 = 200 MB unblocked, 16 MB with the
-default ``block = 2**21``). Compute stays O(N²); the feedback sets of the paper are N ≲ 10³.
+O(block) per point set instead of O(N²) (N = 5000: 5000² float64 = 200 MB unblocked, 0.5 MB with
+the default ``block = 2**16``, which stays cache-resident and is as fast as one block at N = 1000,
+and keeps B = 64 vmapped sets at 64 × 0.5 MB). Compute stays O(N²); the paper's sets are N ≲ 10³.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ class Neighbourhood:
     kind: str = "knn"
     k: int = 10
     radius: float = 5.0
-    block: int = 2**21
+    block: int = 2**16
 
     def __post_init__(self):
         if self.kind not in _KINDS:
