@@ -1,0 +1,98 @@
+"""From a resolved config to a sweep ``Task``: the scene, the model, the rollout, the metrics.
+
+``fogpr_jax.sweep`` is generic (it knows nothing of GPs or MuJoCo); this module is the one place
+where config names meet the layers: ``task``/``backend``/``env.overrides`` pick the scene
+(``fogpr_jax.sim.load``), ``model.*`` the model (``fogpr_jax.gp.make``), ``controller.sample``
+and ``metrics.*`` the rollout (``fogpr_jax.rollout.make_rollout``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import jax
+import jax.numpy as jnp
+
+from fogpr_jax import gp, rollout, sim
+from fogpr_jax.sweep import Task
+
+__all__ = ["DEFAULT_TOL", "build_env", "build_model", "build_rollout", "build_fn"]
+
+# Success tolerance on ||x - x_goal|| by feature kind, when the config leaves metrics.tol unset:
+# 5 mm for metric features (centroid, distances, point positions); the 135-bin histogram sums
+# to one, so 0.02 is a 2 % change of its mass.
+DEFAULT_TOL = {"rolled_towel": 5e-3, "plastic_sheet": 5e-3, "peg_in_hole": 5e-3,
+               "towel_folding": 2e-2}
+
+
+def build_env(structural: Mapping[str, Any]):
+    """The scene named by ``task`` on ``backend`` with ``env.overrides``."""
+    overrides = dict(structural.get("env", {}).get("overrides", {}) or {})
+    task = structural["task"]
+    if task == "synthetic":
+        return sim.load(task, **overrides)
+    return sim.load(task, backend=structural.get("backend", "c"), **overrides)
+
+
+def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
+    """The model named by ``model.kind`` with its static settings."""
+    m = dict(structural.get("model", {}))
+    kind = m.get("kind", "fogpr")
+    dtype = jnp.float64 if m.get("dtype", "float64") == "float64" else jnp.float32
+    cap = int(m.get("max_capacity", 300))
+    fo = dict(max_capacity=cap, forgetting=m.get("forgetting", "max_rowsum"),
+              replacement=m.get("replacement", "stable"))
+    static = {
+        "fogpr": fo,
+        "offline_gpr": fo,
+        "standard_gpr": {"max_points": cap},
+        "linear": {},
+    }.get(kind)
+    if static is None:
+        raise ValueError(f"model.kind: unknown model {kind!r}; choose one of {sorted(gp.KINDS)}")
+    return gp.make(kind, dim_x=dim_x, dim_y=dim_y, dtype=dtype, **static)
+
+
+def build_rollout(structural: Mapping[str, Any]):
+    """``(env, model, Rollout)`` for one structural combo."""
+    from fogpr_jax import features
+
+    env = build_env(structural)
+    dim_x = features.make_spec(env.feature, **dict(env.feature_kwargs)).dim
+    model = build_model(structural, dim_x, 3 * env.n_grippers)
+    metrics = structural.get("metrics", {})
+    out = structural.get("output", {})
+    tol = metrics.get("tol")
+    tol = DEFAULT_TOL.get(env.feature, 5e-3) if tol is None else float(tol)
+    steps = int(structural.get("steps", 200))
+    stride = int(out.get("trace_stride", 1)) if out.get("traces", False) else steps
+    if steps % stride:
+        raise ValueError(f"output.trace_stride ({stride}) must divide steps ({steps})")
+    ro = rollout.make_rollout(
+        env, model, n_steps=steps, tol=tol, stride=stride,
+        success_window=min(int(metrics.get("success_window", 10)), steps),
+        sample=bool(structural.get("controller", {}).get("sample", True)),
+    )
+    return env, model, ro
+
+
+def build_fn(structural: Mapping[str, Any]) -> Task:
+    """The sweep runner's task builder (``fogpr_jax.sweep.run_sweep(cfg, build_fn)``).
+
+    Returns:
+      ``Task(default_params, run)``: ``run(params_batch, keys)`` returns the per-rollout
+      :class:`fogpr_jax.rollout.Metrics` as a dict of (B,) arrays, plus ``error_trace``
+      (B, T) when ``output.traces`` is on.
+    """
+    _, _, ro = build_rollout(structural)
+    traces = bool(structural.get("output", {}).get("traces", False))
+
+    @jax.jit
+    def run(params_batch, keys):
+        m, tr = jax.vmap(ro.run)(params_batch, keys)
+        out = {k: v for k, v in m._asdict().items()}
+        if traces:
+            out["error_trace"] = tr.error
+        return out
+
+    return Task(default_params=ro.default_params(), run=run)
