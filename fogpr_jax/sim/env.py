@@ -373,7 +373,7 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
     if robot:
         from fogpr_jax.sim import robot as _robot
 
-        rb = _robot.make_robot(info.gripper_home, config.max_step)
+        rb = _robot.make_robot(info.gripper_home, config.control_dt)
     return Env(name=config.name, backend=backend, config=config, info=info, model=model,
                layout=layout, physics0=physics0, mocap0=_mocap0(model), max_speed=max_speed, robot=rb, _c=c, _warp=w)
 
