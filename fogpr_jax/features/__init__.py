@@ -5,6 +5,7 @@ from fogpr_jax.features.geometry import (
     Neighbourhood,
     centroid,
     covariance_at,
+    eigh3,
     neighbourhood_covariance,
     normals,
     pair_distance,
@@ -27,7 +28,7 @@ from fogpr_jax.features.specs import (
 )
 
 __all__ = [
-    "Neighbourhood", "centroid", "covariance_at", "neighbourhood_covariance", "normals",
+    "Neighbourhood", "centroid", "covariance_at", "eigh3", "neighbourhood_covariance", "normals",
     "pair_distance", "positions", "surface_variation", "surface_variation_at", "valid_points",
     "centroid_normal", "darboux_angles", "extended_fpfh", "histogram",
     "Centroid", "ExtendedFPFH", "FeatureSpec", "PairDistance", "Positions", "SurfaceVariation",
