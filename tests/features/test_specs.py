@@ -115,3 +115,12 @@ def test_bad_input_raises_clear_errors(specs):
         F.make_spec("rolled_towel", pairs=(0, 1))
     with pytest.raises(TypeError, match="spec must be a FeatureSpec"):
         F.compute("rolled_towel", np.zeros((3, 3)), np.ones(3, bool))
+
+
+def test_a_second_call_with_new_points_does_not_recompile(batch):
+    f = jax.jit(F.compute, static_argnums=0)
+    spec = F.make_spec("rolled_towel")
+    pts, mask = batch
+    f(spec, pts[0], mask[0])
+    f(F.make_spec("rolled_towel"), pts[1] + 1.0, mask[1])  # equal spec, new data
+    assert f._cache_size() == 1
