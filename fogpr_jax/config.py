@@ -215,6 +215,8 @@ register_section(Section("model", "gp", {
 }, params_class="fogpr_jax.gp:GPParams"))
 register_section(Section("controller", "ctrl", {
     "sample": Field(bool, True, doc="sample the command (exploration) or use the predictive mean"),
+    "mirror": Field(bool, False, doc="also learn each move's mirror (-dx, -dp): removes the "
+                                     "null-space drift where features < gripper coordinates"),
 }, params_class="fogpr_jax.control:ControlParams"))
 register_section(Section("env", "env", {
     "overrides": Field(dict, {}, doc="scene overrides (grid size, ...) passed to the scene builder",

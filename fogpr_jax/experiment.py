@@ -72,6 +72,7 @@ def build_rollout(structural: Mapping[str, Any]):
         env, model, n_steps=steps, tol=tol, stride=stride,
         success_window=min(int(metrics.get("success_window", 10)), steps),
         sample=bool(structural.get("controller", {}).get("sample", True)),
+        mirror=bool(structural.get("controller", {}).get("mirror", False)),
     )
     return env, model, ro
 

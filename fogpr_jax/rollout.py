@@ -95,6 +95,7 @@ def make_rollout(
     stride: int = 1,
     success_window: int = 10,
     sample: bool = True,
+    mirror: bool = False,
     gp_params=None,
 ) -> Rollout:
     """Build the rollout of ``model``'s controller on ``env``.
@@ -109,6 +110,7 @@ def make_rollout(
       stride: keep every ``stride``-th step in the trace; must divide ``n_steps``.
       success_window: steps at the end the error must stay below ``tol``.
       sample: sample the command (exploration) or use the predictive mean.
+      mirror: also learn each move's mirror (see ``fogpr_jax.control.servo``).
       gp_params: default model params (``fogpr_jax.gp.GPParams()`` if None).
 
     Returns:
@@ -124,7 +126,7 @@ def make_rollout(
             f"the scene's feature '{env.feature}' is {spec.dim}-D but the model has dim_x="
             f"{model.dim_x}; build the model with dim_x={spec.dim}"
         )
-    ctrl = servo(model, env.n_grippers, sample=sample)
+    ctrl = servo(model, env.n_grippers, sample=sample, mirror=mirror)
     dtype = getattr(model, "dtype", None) or jnp.float64
     true_feedback = getattr(env, "true_feedback", None)
 

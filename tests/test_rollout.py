@@ -103,3 +103,21 @@ def test_bad_rollout_settings_are_rejected_by_name(env):
     with pytest.raises(ValueError, match="dim_x=6"):
         rollout.make_rollout(env, gp.make("fogpr", dim_x=4, dim_y=6, max_capacity=10),
                              n_steps=10, tol=TOL)
+
+
+def test_mirror_learning_removes_the_null_space_drift_on_a_redundant_task(keys):
+    """Rolled-towel features (4-D) of 6-D grippers: the interpolating GP learns null-space
+    motions as a command at dx = 0 that feeds itself; learning (-dx, -dp) too makes it vanish."""
+    env = make_synthetic(feature="rolled_towel")
+    model = gp.make("fogpr", dim_x=4, dim_y=6, max_capacity=200)
+    runs = {}
+    for mirror in (False, True):
+        ro = rollout.make_rollout(env, model, n_steps=N_STEPS, tol=TOL, stride=N_STEPS,
+                                  mirror=mirror)
+        p = ro.default_params()
+        p = p._replace(gp=p.gp._replace(capacity=200))
+        runs[mirror], _ = rollout.batched(ro, None)(p, keys)
+    # seen: 10/16 with the mirror, 0/16 without (the redundant task stays harder)
+    assert float(runs[True].success.mean()) >= 0.5
+    assert float(runs[False].success.mean()) <= 0.2
+    assert float(jnp.median(runs[True].final_error)) < 0.1 * float(jnp.median(runs[False].final_error))

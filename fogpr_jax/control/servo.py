@@ -101,7 +101,7 @@ def _clip_per_gripper(dp: jax.Array, n_grippers: int, max_speed) -> jax.Array:
     return (d * scale).reshape(dp.shape)
 
 
-def servo(model, n_grippers: int, *, sample: bool = True, dtype=None) -> Controller:
+def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, dtype=None) -> Controller:
     """Build the visual-servo controller around a model ``H: dx -> dp``.
 
     Args:
@@ -109,6 +109,12 @@ def servo(model, n_grippers: int, *, sample: bool = True, dtype=None) -> Control
       n_grippers: grippers sharing the output; ``model.dim_y`` must be ``3 * n_grippers``.
       sample: sample ``dp`` from the predictive distribution (exploration) when True; else
         the mean is used regardless of ``explore_scale``.
+      mirror: also learn the mirrored pair ``(-dx, -dp)`` from each move (quasi-static
+        deformation is locally reversible). Not in the paper; it makes the learned map (nearly)
+        odd, so the command vanishes at the goal. Needed where features are fewer than gripper
+        coordinates (rolled towel: 4 from 6): there the gripper motions that leave the features
+        unchanged are learned as a non-zero command at ``dx = 0``, which then feeds itself (a
+        random walk along the null space; seen on the synthetic rope). Costs a second update.
       dtype: float dtype of the controller's arrays (default: the model's, else float64).
 
     Returns:
@@ -162,13 +168,16 @@ def servo(model, n_grippers: int, *, sample: bool = True, dtype=None) -> Control
         learn = state.has_prev & valid
         # cond, not where: a single robot loop then skips the O(M^2) update (vmap turns it into
         # a select, which is what a batch needs anyway).
-        model_state = jax.lax.cond(
-            learn,
-            lambda s: model.update(s, params.gp, (x - state.x_prev) / cp.dx_scale,
-                                   state.dp_prev / cp.dp_scale),
-            lambda s: s,
-            state.model,
-        )
+        dx_obs = (x - state.x_prev) / cp.dx_scale
+        dp_obs = state.dp_prev / cp.dp_scale
+
+        def learn_fn(s):
+            s = model.update(s, params.gp, dx_obs, dp_obs)
+            if mirror:
+                s = model.update(s, params.gp, -dx_obs, -dp_obs)
+            return s
+
+        model_state = jax.lax.cond(learn, learn_fn, lambda s: s, state.model)
 
         mean, var = model.predict(model_state, params.gp, cp.eta * (x_goal - x) / cp.dx_scale)
         mean = mean.astype(dtype) * cp.dp_scale
