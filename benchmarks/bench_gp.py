@@ -40,9 +40,18 @@ P = 6
 def stream(n, d, p=P, step=0.03, seed=0):
     """Random-walk δx and a smooth δp (same generator as tests/gp/conftest.py)."""
     r = np.random.default_rng(seed)
-    X = np.cumsum(step * r.normal(size=(n, d)), axis=0)
+    # A slow AR(1) walk (ρ = 0.995, stationary std ≈ 10·step): dense, redundant inputs like the
+    # paper's feature velocities, and bounded, so a long stream stays in a fixed region.
+    xi = step * r.normal(size=(n, d))
+    X = np.empty((n, d))
+    x = np.zeros(d)
+    for t in range(n):
+        x = 0.995 * x + xi[t]
+        X[t] = x
     B = r.normal(size=(p, d)) / np.sqrt(d / 6)
-    Y = np.sin(X @ B.T) + 0.5 * X[:, :p]
+    Y = np.sin(X @ B.T)
+    q = min(p, d)
+    Y[:, :q] += 0.5 * X[:, :q]
     return X, Y
 
 

@@ -20,7 +20,7 @@ import optax
 
 from fogpr_jax.gp import _common
 from fogpr_jax.gp._common import Model
-from fogpr_jax.gp.kernels import rbf_gram, rbf_vector
+from fogpr_jax.gp.kernels import rbf_vector
 from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
 from fogpr_jax.gp.params import GPParams
 
@@ -45,7 +45,11 @@ class ExactGPState(NamedTuple):
 
 def gram(X, mask, sigma_rbf, sigma_n):
     """A = K + σ_n² I on active slots, identity on empty ones (so it stays factorisable)."""
-    K = rbf_gram(X, X, sigma_rbf)
+    # ‖a‖² + ‖b‖² − 2 aᵀb: a matrix product instead of an (N, N, d) difference tensor.
+    sq = jnp.sum(X * X, axis=1)
+    d2 = jnp.maximum(sq[:, None] + sq[None, :] - 2 * X @ X.T, 0)
+    K = jnp.exp(-d2 / (2 * sigma_rbf**2))
+    K = K.at[jnp.diag_indices(X.shape[0])].set(1)
     both = mask[:, None] & mask[None, :]
     return jnp.where(both, K, 0) + jnp.diag(jnp.where(mask, sigma_n**2, 1).astype(X.dtype))
 

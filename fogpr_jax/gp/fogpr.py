@@ -24,7 +24,8 @@ Prediction uses the current linear mean W (learned by optax on ½‖δp − W δ
 
 Guards: a non-finite δx/δp is skipped (state unchanged, ``n_skipped`` += 1). A non-positive or
 non-finite pivot (g_i), Schur complement s or det(C) skips the point (the GP part of the state
-is unchanged, ``n_guard`` += 1); :func:`refactor` rebuilds A⁻¹ from the stored points.
+is unchanged, ``n_guard`` += 1); :func:`refactor` rebuilds A⁻¹ from the stored points. A
+non-finite W step (plain SGD diverges once mean_lr·‖δx‖² > 2) is dropped and counted too.
 
 Precision: float64. At σ_n = 1e-3, σ_n² is ~8 ulp of float32's unit diagonal and even the
 exact inverse rounded to float32 is 10–20 % off; float32 is offered only for σ_n ≥ 0.05
@@ -221,22 +222,20 @@ def fogpr(
             # c11 g gᵀ − c01 (g qᵀ + q gᵀ) + c00 q qᵀ = (a_gg g + a_gq q) gᵀ + (a_gq g + a_qq q) qᵀ
             A_new = _rank_update(A, live, (a_gg * g + a_gq * q, g), (a_gq * g + a_qq * q, q))
 
-        stays = others
-        rowsum = jnp.where(stays, state.rowsum + b - k_old, 0)
+        rowsum = jnp.where(others, state.rowsum + b - k_old, 0)
         rowsum = jnp.where(at_i, jnp.sum(b) + c, rowsum)
-        new_gp = dict(
-            X=jnp.where(at_i[:, None], dx[None, :], state.X),
-            Y=jnp.where(at_i[:, None], dp[None, :], state.Y),
-            mask=state.mask | at_i,
-            A_inv=A_new,
-            rowsum=rowsum,
-            t_in=jnp.where(at_i, state.n_updates, state.t_in),
-            count=jnp.where(full, state.count, state.count + 1).astype(jnp.int32),
+        # Row writes (in place) gated by ok, rather than selects over whole (M, d) arrays.
+        gp_part = dict(
+            X=state.X.at[i].set(jnp.where(ok, dx, state.X[i])),
+            Y=state.Y.at[i].set(jnp.where(ok, dp, state.Y[i])),
+            mask=state.mask.at[i].set(ok | state.mask[i]),
+            A_inv=A_new,  # already gated by the zero coefficients
+            rowsum=jnp.where(ok, rowsum, state.rowsum),
+            t_in=state.t_in.at[i].set(jnp.where(ok, state.n_updates, state.t_in[i])),
+            count=jnp.where(ok & ~full, state.count + 1, state.count).astype(jnp.int32),
         )
-        old_gp = {k: getattr(state, k) for k in new_gp}
-        gp_part = _common.select_tree(ok, new_gp, old_gp)
-        gp_part["A_inv"] = A_new  # already gated by the zero coefficients (saves a pass)
-        mean_part = _common.select_tree(ok_in, (W, opt_state), (state.W, state.opt_state))
+        ok_w = ok_in & jnp.all(jnp.isfinite(W))  # a diverging mean rate must not poison the state
+        mean_part = _common.select_tree(ok_w, (W, opt_state), (state.W, state.opt_state))
         one = jnp.ones((), jnp.int32)
         return state._replace(
             **gp_part,
@@ -244,7 +243,7 @@ def fogpr(
             opt_state=mean_part[1],
             n_updates=state.n_updates + jnp.where(ok_in, one, 0),
             n_skipped=state.n_skipped + jnp.where(ok_in, 0, one),
-            n_guard=state.n_guard + jnp.where(ok_in & ~ok_g, one, 0),
+            n_guard=state.n_guard + jnp.where(ok_in & ~ok_g, one, 0) + jnp.where(ok_in & ~ok_w, one, 0),
         )
 
     def predict(state: FOGPRState, params: GPParams, dx_q):

@@ -272,3 +272,11 @@ def test_float64_without_x64_raises_a_clear_error():
         assert gp.fogpr(max_capacity=5, dtype=jnp.float32).dtype == np.float32
     finally:
         jax.config.update("jax_enable_x64", True)
+
+
+def test_a_diverging_mean_rate_is_dropped_and_counted():
+    model = gp.fogpr(max_capacity=5, dim_x=2, dim_y=1)
+    params = gp.GPParams(mean_lr=1e300, capacity=5)
+    s = model.update(model.init(params), params, np.array([1e10, 0.0]), np.array([1e10]))
+    assert int(s.n_guard) == 1 and np.all(np.isfinite(np.asarray(s.W)))
+    assert int(s.count) == 1  # the GP part still took the point
