@@ -270,23 +270,31 @@ class Env:
         Returns:
           :class:`EnvState` at the start, with ``goal_points`` (n_feedback, 3).
         """
-        c = self.config
         if self.backend == "warp":
             jax.debug.callback(_check_warp_material, jnp.stack(_material(params)))
+        actions = self.goal_actions(key, params)
+        start = self.initial_state()
+        end, _ = jax.lax.scan(lambda s, a: (self.step(s, params, a), None), start, actions)
+        goal = self.points(end)[jnp.asarray(self.feedback_idx)]
+        return start._replace(goal_points=goal, failed=end.failed)
+
+    def goal_actions(self, key: jax.Array, params: EnvParams) -> jax.Array:
+        """The scripted goal motion of :meth:`reset`: (goal_steps + goal_settle, n_grippers, 3).
+
+        Per gripper: total = goal_scale·goal_bias + u·goal_magnitude·U(0.5, 1), u a random unit
+        vector; spread evenly over ``goal_steps`` steps, then ``goal_settle`` zero steps.
+        """
+        c = self.config
         k_dir, k_len = jax.random.split(key)
         d = jax.random.normal(k_dir, (self.n_grippers, 3), self.dtype)
         d = d / jnp.linalg.norm(d, axis=-1, keepdims=True)
         length = params.goal_magnitude * jax.random.uniform(k_len, (self.n_grippers, 1), self.dtype, 0.5, 1.0)
         total = params.goal_scale * jnp.asarray(c.goal_bias, self.dtype) + d * length
-        start = self.initial_state()
         per = total / c.goal_steps
-        actions = jnp.concatenate(
+        return jnp.concatenate(
             [jnp.broadcast_to(per, (c.goal_steps,) + per.shape),
              jnp.zeros((c.goal_settle,) + per.shape, self.dtype)]
         )
-        end, _ = jax.lax.scan(lambda s, a: (self.step(s, params, a), None), start, actions)
-        goal = self.points(end)[jnp.asarray(self.feedback_idx)]
-        return start._replace(goal_points=goal, failed=end.failed)
 
     def initial_state(self) -> EnvState:
         """The settled start state (goal_points = the start feedback points)."""

@@ -125,7 +125,7 @@ _DEFAULTS = {
     "plastic_sheet": SceneConfig(
         name="plastic_sheet", kind="shell", count=(9, 6), spacing=0.04, mass=0.05,
         young=2e8, poisson=0.35, thickness=5e-4, damping=1e-3, grasp="short_edges",
-        n_feedback=9, feature="plastic_sheet",
+        n_feedback=25, feature="plastic_sheet",
         goal_bias=((0.05, 0.0, 0.0), (-0.05, 0.0, 0.0)),
     ),
     # Hanging fabric held at its top corners; two hole points near the bottom edge.
@@ -237,6 +237,9 @@ def _base_xml(cfg: SceneConfig) -> str:
     <flag autoreset="disable"/>
   </option>
   <visual><global offwidth="640" offheight="480"/></visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.85 0.9 1" rgb2="0.45 0.55 0.7" width="32" height="32"/>
+  </asset>
   <worldbody>
     <light pos="0 0 1.5" dir="0 0 -1" directional="true"/>
     <geom name="table" type="plane" size="1 1 0.05" rgba="0.8 0.8 0.8 1"/>
@@ -293,12 +296,12 @@ def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
         xs = np.unique(np.rint(np.linspace(1, nx - 1, k)).astype(int))
         ys = np.unique(np.rint(np.linspace(0, ny, k)).astype(int))
         idx = tuple(_select(ij, x=int(x), y=int(y))[0] for x in xs for y in ys)
-        return idx, {}
+        return idx, {"point": len(idx) // 2}  # surface variation around the sheet's centre
     if cfg.feature == "peg_in_hole":
         # Two hole points one row above the bottom edge, a quarter in from each side.
         xa, xb = int(round(nx / 4)), int(round(3 * nx / 4))
         idx = (_select(ij, x=xa, y=1)[0], _select(ij, x=xb, y=1)[0])
-        return idx, {"holes": (0, 1)}
+        return idx, {"points": (0, 1)}
     if cfg.feature == "towel_folding":
         return tuple(range(len(ij))), {}
     raise ValueError(f"unknown feature {cfg.feature!r}")

@@ -54,7 +54,7 @@ def test_every_scene_resets_and_steps_200_random_actions_without_nan(rollouts, n
     assert env.feature in ("rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding")
     assert all(0 <= i < env.n_points for i in env.feedback_idx)
     for v in env.feature_kwargs.values():
-        assert all(0 <= i < env.n_feedback for i in v)
+        assert all(0 <= i < env.n_feedback for i in np.atleast_1d(v))
 
 
 def _reference_c_steps(env, physics, grippers, dps, params):
@@ -288,3 +288,15 @@ def test_unknown_scene_and_override_raise_clear_errors():
         sim.load("rolled_towel", nonsense=1)
     with pytest.raises(ValueError, match="backend"):
         sim.load("rolled_towel", backend="gpu")
+
+
+def test_feature_kwargs_build_the_features_layers_specs(rollouts):
+    """Cross-layer check (tests only; sim never imports features): the env's feature name and
+    kwargs make a valid spec whose features of the observed feedback points are finite."""
+    features = pytest.importorskip("fogpr_jax.features")
+    for name, (env, s0, s, pts) in rollouts.items():
+        spec = features.make_spec(env.feature, **env.feature_kwargs)
+        obs = env.observe(jax.tree.map(lambda x: x[0], s), env.default_params(), jax.random.key(0))
+        x, valid = features.compute(spec, obs.feedback, obs.feedback_mask)
+        assert bool(valid), name
+        assert x.ndim == 1 and x.size > 0 and bool(jnp.all(jnp.isfinite(x))), name

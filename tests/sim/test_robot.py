@@ -37,14 +37,14 @@ def test_robot_is_placed_so_its_tcps_hold_the_grippers_at_the_start(env):
 
 @pytest.fixture(scope="module")
 def pushed(env):
-    """60 control steps driving both grippers away from the robot at max speed."""
+    """200 control steps (1 m) driving both grippers away from the robot at max speed."""
     fwd = env.robot.R @ np.array([1.0, 0.0, 0.0])
     dp = jnp.asarray(np.stack([fwd, fwd]) * env.max_step)
     p = env.default_params()
 
     @jax.jit
     def run(s):
-        return jax.lax.scan(lambda s, _: (env.step(s, p, dp), s.grippers), s, None, length=60)
+        return jax.lax.scan(lambda s, _: (env.step(s, p, dp), s.grippers), s, None, length=200)
 
     s, grips = run(env.initial_state())
     return fwd, s, np.asarray(grips)
@@ -61,7 +61,8 @@ def test_grippers_go_where_the_ik_reached_and_follow_reachable_commands(env, pus
 def test_the_robot_decides_reachability_and_keeps_joint_limits(env, pushed):
     fwd, s, grips = pushed
     total = (np.asarray(s.grippers) - grips[0]) @ fwd
-    assert np.all(total < 0.9 * 60 * env.max_step)  # 30 cm commanded beyond the reach: stopped short
+    # 1 m commanded; the YuMi's arm reach is 0.559 m (ABB data sheet): it must stop short.
+    assert np.all(total < 0.6), total
     lo, hi = np.array(env.robot.robot.lower), np.array(env.robot.robot.upper)
     q = np.asarray(s.q)
     assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
