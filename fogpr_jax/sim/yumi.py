@@ -289,10 +289,12 @@ def arm_qpos_adr(model, prefix: str = "") -> np.ndarray:
 
 
 # A home pose: both TCPs 0.40 m in front of the torso, 0.20 m to each side, 0.20 m above the base,
-# gripper z axis pointing straight down, fingers opening along world y. Found with ik.solve from a bent-elbow seed; the tests
-# check the properties it must keep (tests/sim/test_yumi.py).
+# gripper z axis pointing straight down, fingers opening along world y. Chosen among ik.solve
+# solutions from 512 random seeds (>= 0.25 rad inside every limit) for the largest smallest
+# singular value of the 6 x 7 task Jacobian [J_p; 0.3 J_r] (0.14, vs 0.02 for the first
+# solution found: far from wrist singularities). tests/sim/test_yumi.py checks its properties.
 _HOME_Q_VALUES = (
-    0.5884, -0.2366, 0.2190, 0.6519, -2.0684, -0.1375, -2.2486,  # left: 1, 2, 7, 3, 4, 5, 6
-    0.2988, -0.3790, -0.9413, 0.6474, 1.5607, -0.4072, -0.5269,  # right
+    -1.1124, -1.5476, 0.8442, 0.8713, -4.2400, 1.6808, 0.8185,  # left: axes 1, 2, 7, 3, 4, 5, 6
+    1.1076, -1.5463, -0.8448, 0.8710, 4.2406, 1.6795, 2.3237,  # right
 )
 HOME_TCP = ((0.40, 0.20, 0.20), (0.40, -0.20, 0.20))  # (2, 3) m, what _HOME_Q_VALUES reaches
