@@ -1,6 +1,6 @@
 """Deformation models δx → δp: FO-GPR and its baselines, one API (init, update, predict)."""
 
-from fogpr_jax.gp._common import Model
+from fogpr_jax.gp._common import Model, update_predict
 from fogpr_jax.gp.exact import ExactGPState, standard_gpr
 from fogpr_jax.gp.fogpr import REPLACEMENTS, FOGPRState, fogpr, refactor
 from fogpr_jax.gp.forgetting import FORGETTING, max_rowsum, min_contribution, oldest
@@ -11,7 +11,7 @@ from fogpr_jax.gp.params import GPParams, batch_params
 from fogpr_jax.gp.registry import KINDS, make
 
 __all__ = [
-    "Model", "GPParams", "batch_params", "make", "KINDS",
+    "Model", "update_predict", "GPParams", "batch_params", "make", "KINDS",
     "fogpr", "FOGPRState", "refactor", "REPLACEMENTS",
     "standard_gpr", "ExactGPState", "linear", "LinearState", "offline",
     "FORGETTING", "max_rowsum", "oldest", "min_contribution",

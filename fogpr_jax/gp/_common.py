@@ -10,7 +10,7 @@ import numpy as np
 
 from fogpr_jax.gp.params import GPParams
 
-__all__ = ["Model"]
+__all__ = ["Model", "update_predict"]
 
 
 class Model(NamedTuple):
@@ -28,6 +28,22 @@ class Model(NamedTuple):
     dim_y: int = 0
     name: str = ""
     dtype: Any = None
+    # Optional fused ``update_predict(state, params, dx, dp, dx_q) -> (state, (mean, var))``:
+    # ``update`` then ``predict`` at dx_q with fewer passes over the state (FO-GPR). None: use
+    # the two calls (``fogpr_jax.gp.update_predict`` does either).
+    update_predict: Callable | None = None
+
+
+def update_predict(model: Model, state, params: GPParams, dx, dp, dx_q):
+    """``model.update`` then ``model.predict`` at ``dx_q``; fused when the model offers it.
+
+    Returns:
+      ``(new_state, (mean (dim_y,), var ()))``.
+    """
+    if model.update_predict is not None:
+        return model.update_predict(state, params, dx, dp, dx_q)
+    state = model.update(state, params, dx, dp)
+    return state, model.predict(state, params, dx_q)
 
 
 def resolve_dtype(dtype) -> np.dtype:

@@ -129,7 +129,7 @@ def fogpr(
       dtype: float64 (default; needs ``fogpr_jax.setup()``) or float32 (σ_n ≥ 0.05 only).
 
     Returns:
-      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype)``.
+      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict)``.
     """
     M = _common.check_int("max_capacity", max_capacity)
     dim_x = _common.check_int("dim_x", dim_x)
@@ -161,10 +161,17 @@ def fogpr(
             n_guard=z32,
         )
 
-    def update(state: FOGPRState, params: GPParams, dx, dp) -> FOGPRState:
+    def core(state: FOGPRState, params: GPParams, dx, dp, dx_q=None):
+        # One update; with dx_q also the prediction of the updated state at dx_q, from the same
+        # read of A_inv: A_new k = A k_o + Σ l (rᵀk_o) + κ (A e_i + Σ l r_i), where k = k_o + κ e_i
+        # (k_o: the query's kernel column on the slots that stay). A separate predict would read
+        # A_new again: 4 passes over (M, M) instead of 3 (benchmarks/NOTES_gpu.md).
         _common.check_params(params)
         dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
+        fused = dx_q is not None
+        if fused:
+            dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
         sig_rbf = jnp.asarray(params.sigma_rbf, dt)
         c = 1 + jnp.asarray(params.sigma_n, dt) ** 2
@@ -183,9 +190,16 @@ def fogpr(
         k_old = jnp.where(others & full, rbf_vector(state.X, state.X[i], sig_rbf), 0)
         A = state.A_inv
         d = b - k_old  # new minus old column of A at slot i (rank-2 form); b while growing
-        Av = A @ (d if rank2 else b)  # the one read of A before the update pass
         live = state.count >= 0
-        g, Av = _materialize(live, A[i] * full, Av)  # g = A⁻¹ e_i (a row: A⁻¹ is symmetric)
+        rhs = d if rank2 else b
+        if fused:
+            k_o = jnp.where(others, rbf_vector(state.X, dx_q, sig_rbf), 0)
+            AV = A @ jnp.stack([rhs, k_o], axis=1)  # the one read of A before the update pass
+            Ai, Av, Ak = _materialize(live, A[i], AV[:, 0], AV[:, 1])
+            g = Ai * full
+        else:
+            Av = A @ rhs  # the one read of A before the update pass
+            g, Av = _materialize(live, A[i] * full, Av)  # g = A⁻¹ e_i (a row: A⁻¹ is symmetric)
         r = g[i]
         r_ok = jnp.isfinite(r) & (r > tiny)
         r_safe = jnp.where(full & r_ok, r, 1)
@@ -199,7 +213,7 @@ def fogpr(
             z = jnp.where(at_i, -1, u)
             a1 = jnp.where(ok & full, -1 / r_safe, 0)
             a2 = jnp.where(ok, 1 / jnp.where(ok, s, 1), 0)
-            A_new = _rank_update(A, live, (a1 * g, g), (a2 * z, z))
+            pairs = ((a1 * g, g), (a2 * z, z))
         else:
             # Growth: block formula (a2 z zᵀ). Full: rank-2 replacement with d = b − k_old.
             h = Av
@@ -220,7 +234,8 @@ def fogpr(
             a_gq = jnp.where(ok & full, c01 / det_safe, 0)
             a_qq = jnp.where(ok, jnp.where(full, -c00 / det_safe, 1 / s_safe), 0)
             # c11 g gᵀ − c01 (g qᵀ + q gᵀ) + c00 q qᵀ = (a_gg g + a_gq q) gᵀ + (a_gq g + a_qq q) qᵀ
-            A_new = _rank_update(A, live, (a_gg * g + a_gq * q, g), (a_gq * g + a_qq * q, q))
+            pairs = ((a_gg * g + a_gq * q, g), (a_gq * g + a_qq * q, q))
+        A_new = _rank_update(A, live, *pairs)
 
         rowsum = jnp.where(others, state.rowsum + b - k_old, 0)
         rowsum = jnp.where(at_i, jnp.sum(b) + c, rowsum)
@@ -237,7 +252,7 @@ def fogpr(
         ok_w = ok_in & jnp.all(jnp.isfinite(W))  # a diverging mean rate must not poison the state
         mean_part = _common.select_tree(ok_w, (W, opt_state), (state.W, state.opt_state))
         one = jnp.ones((), jnp.int32)
-        return state._replace(
+        new = state._replace(
             **gp_part,
             W=mean_part[0],
             opt_state=mean_part[1],
@@ -245,18 +260,42 @@ def fogpr(
             n_skipped=state.n_skipped + jnp.where(ok_in, 0, one),
             n_guard=state.n_guard + jnp.where(ok_in & ~ok_g, one, 0) + jnp.where(ok_in & ~ok_w, one, 0),
         )
+        if not fused:
+            return new
+        kappa = jnp.where(new.mask[i], rbf_vector(new.X[i][None], dx_q, sig_rbf)[0], 0)
+        v = Ak + kappa * Ai
+        for l_k, r_k in pairs:
+            v = v + l_k * (jnp.dot(r_k, k_o) + kappa * r_k[i])
+        k_star = jnp.where(at_i, kappa, k_o)
+        return new, _predict_from(new, dx_q, k_star, v)
+
+    def update(state: FOGPRState, params: GPParams, dx, dp) -> FOGPRState:
+        return core(state, params, dx, dp)
+
+    def update_predict(state: FOGPRState, params: GPParams, dx, dp, dx_q):
+        """``update`` then ``predict(new_state, params, dx_q)``, in one pass over A⁻¹ (fused).
+
+        Returns:
+          ``(new_state, (mean (p,), var ()))``, equal to the two calls up to rounding.
+        """
+        return core(state, params, dx, dp, dx_q)
 
     def predict(state: FOGPRState, params: GPParams, dx_q):
         """Posterior mean (p,) with the current W and latent variance () at δx_q (d,)."""
         _common.check_params(params)
         dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         k_star = jnp.where(state.mask, rbf_vector(state.X, dx_q, jnp.asarray(params.sigma_rbf, dt)), 0)
-        v = state.A_inv @ k_star
-        mean = state.W @ dx_q + v @ state.Y - state.W @ (v @ state.X)
-        var = jnp.maximum(1 - jnp.dot(k_star, v), 0)
-        return mean, var
+        return _predict_from(state, dx_q, k_star, state.A_inv @ k_star)
 
-    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "fogpr", dt)
+    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "fogpr", dt,
+                 update_predict=jax.jit(update_predict))
+
+
+def _predict_from(state: FOGPRState, dx_q, k_star, v):
+    """Mean and latent variance at dx_q from k_* and v = A⁻¹ k_*."""
+    mean = state.W @ dx_q + v @ state.Y - state.W @ (v @ state.X)
+    var = jnp.maximum(1 - jnp.dot(k_star, v), 0)
+    return mean, var
 
 
 def refactor(state: FOGPRState, params: GPParams) -> FOGPRState:
