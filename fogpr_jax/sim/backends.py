@@ -191,8 +191,14 @@ def c_physics_step(pool: CRollout, physics: jax.Array, ctrl: jax.Array, mat: jax
 # --------------------------------------------------------------------------- MJX-Warp
 
 
-def warp_model(m: mujoco.MjModel):
-    """``(mjx_model, mjx_data_template)`` for MJX's Warp backend (needs warp-lang)."""
+def warp_model(m: mujoco.MjModel, max_worlds: int = 256):
+    """``(mjx_model, mjx_data_template)`` for MJX's Warp backend (needs warp-lang).
+
+    MJX-Warp preallocates contacts across *all* worlds when the data is made (JAX does not know
+    the batch size then), so ``max_worlds`` bounds the vmapped batch: each world gets room for
+    a contact per flex vertex and collision geom (x2), and 4 constraint rows per contact plus
+    the grasp equalities. Exceeding it drops contacts (MJX-Warp prints an overflow warning).
+    """
     try:
         from mujoco import mjx
         import warp  # noqa: F401
@@ -205,7 +211,10 @@ def warp_model(m: mujoco.MjModel):
     # so that a diverging world shows up as non-finite instead of silently resetting).
     m = copy.copy(m)
     m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET.value)
-    return mjx.put_model(m, impl="warp"), mjx.make_data(m, impl="warp")
+    per_world = 2 * (int(m.nflexvert) + m.ngeom) + 16
+    njmax = 4 * per_world + 3 * m.neq + 16
+    return mjx.put_model(m, impl="warp"), mjx.make_data(
+        m, impl="warp", naconmax=int(max_worlds) * per_world, njmax=njmax)
 
 
 def warp_physics_step(mx, d0, layout: StateLayout, physics: jax.Array, ctrl: jax.Array) -> jax.Array:

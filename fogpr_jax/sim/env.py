@@ -357,7 +357,7 @@ def _settle(m: mujoco.MjModel, seconds: float) -> np.ndarray:
 
 
 def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
-         nthread: int | None = None, max_speed: float = 50.0) -> Env:
+         nthread: int | None = None, max_speed: float = 50.0, max_worlds: int = 256) -> Env:
     """Build an :class:`Env` from a :class:`~fogpr_jax.sim.scenes.SceneConfig`.
 
     Args:
@@ -366,6 +366,7 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
       robot: drive the grippers through the YuMi's IK (needs ``fogpr_jax.sim.ik``).
       nthread: C rollout threads (default all cores).
       max_speed: |qvel| above which a world counts as failed [m/s].
+      max_worlds: Warp only: the largest vmapped batch (contacts are preallocated for it).
     """
     if backend not in ("c", "warp"):
         raise ValueError(f"backend must be 'c' or 'warp', got {backend!r}")
@@ -377,7 +378,7 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
     if backend == "c":
         c = backends.CRollout(model, config.substeps, nthread)
     else:
-        w = backends.warp_model(model)
+        w = backends.warp_model(model, max_worlds)
     if robot:
         from fogpr_jax.sim import robot as _robot
 
@@ -412,7 +413,7 @@ def _maybe_register_synthetic() -> None:
 
 
 def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None = None,
-         **overrides: Any) -> Env:
+         max_worlds: int = 256, **overrides: Any) -> Env:
     """Load a registered scene by name with config overrides.
 
     Args:
@@ -420,6 +421,8 @@ def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None
         peg_in_hole_stretchable, towel_folding, and synthetic when present).
       backend: ``"c"`` or ``"warp"``.
       robot: drive grippers through the YuMi IK.
+      nthread: C backend rollout threads (default all cores).
+      max_worlds: Warp backend: largest vmapped batch (contact memory is preallocated).
       **overrides: :class:`~fogpr_jax.sim.scenes.SceneConfig` fields (e.g. ``count=(5, 5)``).
     """
     _maybe_register_synthetic()
@@ -428,4 +431,5 @@ def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None
     factory = _REGISTRY[name]
     if factory is not None:
         return factory(**overrides)
-    return make(scenes.default_config(name, **overrides), backend=backend, robot=robot, nthread=nthread)
+    return make(scenes.default_config(name, **overrides), backend=backend, robot=robot,
+                nthread=nthread, max_worlds=max_worlds)

@@ -11,15 +11,28 @@ from fogpr_jax.sim import backends
 pytest.importorskip("warp")
 pytestmark = pytest.mark.warp
 
-# float32 MJX-Warp vs float64 C, 10 control steps (50 physics steps) of a hanging fabric:
-# measured 3e-8 m; 1e-5 m leaves room for other CPUs and solver iteration counts.
+# float32 MJX-Warp vs float64 C, 10-12 control steps (50-60 physics steps): measured 3e-8 m for
+# the hanging fabric and 1.2e-8 m for the towel dragged over the table (flex-plane contacts);
+# 1e-5 m leaves room for other CPUs and solver iteration counts.
 TOL = 1e-5
 NAME = "peg_in_hole_stretchable"
 
 
 @pytest.fixture(scope="module")
-def pair(small_c_envs, small):
-    return sim.load(NAME, backend="warp", **small(NAME)), small_c_envs[NAME]
+def warp_envs(small):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = sim.load(name, backend="warp", max_worlds=4, **small(name))
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def pair(small_c_envs, warp_envs):
+    return warp_envs(NAME), small_c_envs[NAME]
 
 
 def test_state_layout_matches_mujocos_state_vector(small_c_envs):
@@ -29,9 +42,13 @@ def test_state_layout_matches_mujocos_state_vector(small_c_envs):
     assert L.size == 1 + env.model.nq + env.model.nv + env.model.na
 
 
-def test_warp_and_c_backends_agree_on_the_same_scene_and_actions(pair):
-    ew, ec = pair
-    dps = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (10, 2, 3)) * ew.max_step)
+@pytest.mark.parametrize("name", [NAME, "towel_folding"], ids=["hanging_fabric", "towel_on_table"])
+def test_warp_and_c_backends_agree_on_the_same_scene_and_actions(small_c_envs, warp_envs, name):
+    ew, ec = warp_envs(name), small_c_envs[name]
+    if name == "towel_folding":  # lift and drag the near edge: contacts with the table change
+        dps = jnp.tile(jnp.array([[0.0035, 0.0, 0.0035]]), (12, 2, 1))
+    else:
+        dps = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (10, 2, 3)) * ew.max_step)
 
     def run(env):
         p = env.default_params()
