@@ -17,10 +17,12 @@ def rbf(a: jax.Array, b: jax.Array, sigma_rbf) -> jax.Array:
 def rbf_vector(X: jax.Array, x: jax.Array, sigma_rbf) -> jax.Array:
     """k_* = [k(X_i, x)]_i for X (M, d) and x (d,) -> (M,).
 
-    Differences (not the ‖a‖²+‖b‖²-2ab expansion) keep duplicates at exactly k = 1.
+    Differences (not the ‖a‖²+‖b‖²-2ab expansion) keep duplicates at exactly k = 1. The row
+    sums go through a product with ones: XLA's CPU row reduction was 5x slower at d = 135.
     """
     d = X - x[None, :]
-    return jnp.exp(-jnp.sum(d * d, axis=-1) / (2.0 * sigma_rbf**2))
+    sq = (d * d) @ jnp.ones((X.shape[-1],), X.dtype)
+    return jnp.exp(-sq / (2.0 * sigma_rbf**2))
 
 
 def rbf_gram(X1: jax.Array, X2: jax.Array, sigma_rbf) -> jax.Array:
