@@ -4,11 +4,13 @@ Knows nothing of gp/ or features/. Public entry point: :func:`load`.
 """
 
 from fogpr_jax.sim import backends, scenes
-from fogpr_jax.sim.env import Env, EnvParams, EnvState, Obs, load, make, register, registered
+from fogpr_jax.sim.env import (
+    Env, EnvParams, EnvState, Obs, load, make, register, registered, sample_params,
+)
 from fogpr_jax.sim.scenes import SCENE_NAMES, SceneConfig, default_config
 
 __all__ = [
-    "Env", "EnvParams", "EnvState", "Obs", "load", "make", "register", "registered",
+    "Env", "EnvParams", "EnvState", "Obs", "load", "make", "register", "registered", "sample_params",
     "SCENE_NAMES", "SceneConfig", "default_config", "backends", "scenes",
 ]
 

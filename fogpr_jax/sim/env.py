@@ -61,7 +61,8 @@ import numpy as np
 
 from fogpr_jax.sim import backends, scenes
 
-__all__ = ["EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered"]
+__all__ = ["EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
+           "sample_params"]
 
 
 class EnvParams(NamedTuple):
@@ -322,6 +323,35 @@ class Env:
         mask = jax.random.uniform(k_d, (self.n_points,), x.dtype) >= params.dropout_prob
         fb = jnp.asarray(self.feedback_idx)
         return Obs(points=x, mask=mask, feedback=x[fb], feedback_mask=mask[fb])
+
+
+def sample_params(params: EnvParams, key: jax.Array, n: int, **ranges: tuple) -> EnvParams:
+    """A batch of ``n`` params: each named field ~ U(lo, hi), the others copied from ``params``.
+
+    Example: ``sample_params(env.default_params(), key, 256, young_scale=(0.5, 2.0))`` gives
+    per-world materials for ``jax.vmap(env.step)`` (C backend; Warp needs the scales at 1).
+
+    Args:
+      params: base :class:`EnvParams` (scalars).
+      key: PRNG key.
+      n: batch size.
+      **ranges: field name -> (lo, hi).
+    Returns:
+      :class:`EnvParams` whose leaves have shape (n,).
+    """
+    unknown = set(ranges) - set(EnvParams._fields)
+    if unknown:
+        raise TypeError(f"unknown EnvParams field(s) {sorted(unknown)}; fields: {EnvParams._fields}")
+    keys = dict(zip(EnvParams._fields, jax.random.split(key, len(EnvParams._fields))))
+    out = {}
+    for f in EnvParams._fields:
+        base = jnp.asarray(getattr(params, f))
+        if f in ranges:
+            lo, hi = ranges[f]
+            out[f] = jax.random.uniform(keys[f], (n,), base.dtype, lo, hi)
+        else:
+            out[f] = jnp.broadcast_to(base, (n,))
+    return EnvParams(**out)
 
 
 def _check_warp_material(mat) -> None:

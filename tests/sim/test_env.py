@@ -300,3 +300,15 @@ def test_feature_kwargs_build_the_features_layers_specs(rollouts):
         x, valid = features.compute(spec, obs.feedback, obs.feedback_mask)
         assert bool(valid), name
         assert x.ndim == 1 and x.size > 0 and bool(jnp.all(jnp.isfinite(x))), name
+
+
+def test_sample_params_draws_the_named_fields_in_range_and_copies_the_rest(small_c_envs):
+    env = small_c_envs["plastic_sheet"]
+    base = env.default_params()
+    pb = sim.sample_params(base, jax.random.key(0), 500, young_scale=(0.5, 2.0), noise_std=(0.0, 0.01))
+    y = np.asarray(pb.young_scale)
+    assert y.shape == (500,) and y.min() >= 0.5 and y.max() <= 2.0
+    assert abs(y.mean() - 1.25) < 4 * 1.5 / np.sqrt(12 * 500)
+    np.testing.assert_array_equal(np.asarray(pb.mass_scale), np.full(500, float(base.mass_scale)))
+    with pytest.raises(TypeError, match="unknown EnvParams"):
+        sim.sample_params(base, jax.random.key(0), 2, stiffness=(1, 2))
