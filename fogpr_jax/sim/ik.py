@@ -165,7 +165,8 @@ def _kin(robot: Robot, mjx_model, q):
 
     The Jacobian is ``mjx.jac``'s formula (``cdof`` after ``mjx.com_pos``) restricted to the 7
     dofs of each arm, which are all ancestors of that arm's TCP body: the other dofs' columns are
-    zero, and skipping ``mjx.jac``'s tree-mask scan halves the compile time.
+    zero, so ``mjx.jac``'s tree-mask scan over all bodies is skipped (less to compile and run).
+    tests/sim/test_ik.py checks it against MuJoCo C's ``mj_jacSite``.
 
     Returns:
       p (2, 3), R (2, 3, 3), J_p (2, 3, 7), J_r (2, 3, 7) in the model's dtype.
