@@ -122,5 +122,7 @@ def test_a_second_call_with_new_points_does_not_recompile(batch):
     spec = F.make_spec("rolled_towel")
     pts, mask = batch
     f(spec, pts[0], mask[0])
+    # jit caches are shared by every jit of F.compute in the session: count what this call adds
+    n = f._cache_size()
     f(F.make_spec("rolled_towel"), pts[1] + 1.0, mask[1])  # equal spec, new data
-    assert f._cache_size() == 1
+    assert f._cache_size() == n
