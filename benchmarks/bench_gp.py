@@ -65,16 +65,18 @@ def best_of(f, reps):
     return min(ts)
 
 
-def step_fn(model, params):
+def step_fn(model, params, fused=False):
     def step(state, dx, dp, xq):
+        if fused:  # gp.update_predict: the model's fused form where it has one
+            return gp.update_predict(model, state, params, dx, dp, xq)
         state = model.update(state, params, dx, dp)
         return state, model.predict(state, params, xq)
 
     return step
 
 
-def scan_fn(model, params):
-    step = step_fn(model, params)
+def scan_fn(model, params, fused=False):
+    step = step_fn(model, params, fused)
 
     @jax.jit
     def run(state, X, Y):
@@ -93,18 +95,18 @@ def warm_state(model, params, X, Y, n_fill):
     return jax.block_until_ready(s)
 
 
-def time_scan(model, params, X, Y, n_fill, T, reps):
+def time_scan(model, params, X, Y, n_fill, T, reps, fused=False):
     """µs per update+predict inside lax.scan, on a full model (replacement regime)."""
-    run = scan_fn(model, params)
+    run = scan_fn(model, params, fused)
     s = warm_state(model, params, X, Y, n_fill)
     Xs, Ys = jnp.asarray(X[n_fill:n_fill + T]), jnp.asarray(Y[n_fill:n_fill + T])
     jax.block_until_ready(run(s, Xs, Ys))
     return 1e6 * best_of(lambda: jax.block_until_ready(run(s, Xs, Ys)), reps) / T
 
 
-def time_calls(model, params, X, Y, n_fill, T, reps):
-    """µs per step with one jitted Python call per step (update+predict fused), and with two."""
-    step = jax.jit(step_fn(model, params), donate_argnums=0)
+def time_calls(model, params, X, Y, n_fill, T, reps, fused=False):
+    """µs per step with one jitted Python call per step (update+predict), and with two calls."""
+    step = jax.jit(step_fn(model, params, fused), donate_argnums=0)
     s = warm_state(model, params, X, Y, n_fill)
     Xs, Ys = [jnp.asarray(x) for x in X[n_fill:n_fill + T]], [jnp.asarray(y) for y in Y[n_fill:n_fill + T]]
     s = jax.tree_util.tree_map(jnp.copy, s)
@@ -226,15 +228,20 @@ def main():
     res = dict(fogpr={}, standard_gpr={}, numpy_refit={}, vmap={}, drift={})
 
     print(f"FO-GPR per step (update+predict), M={M}, p={P}, float64, 1 thread")
-    print(f"{'model':>14} {'d':>4} {'scan µs':>9} {'call µs':>9} {'2 calls µs':>10}")
+    print("(scan/call: update then predict; fused: gp.update_predict, one read of A_inv fewer)")
+    print(f"{'model':>14} {'d':>4} {'scan µs':>9} {'fused scan':>10} {'call µs':>9} "
+          f"{'fused call':>10} {'2 calls µs':>10}")
     for d in dims:
         X, Y = stream(M + T + 10, d)
         for rep in ("stable", "rank2"):
             model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=P, replacement=rep)
             ts = time_scan(model, params, X, Y, M, T, reps)
+            tf = time_scan(model, params, X, Y, M, T, reps, fused=True)
             tc, t2 = time_calls(model, params, X, Y, M, min(T, 500), reps)
-            res["fogpr"][f"{rep}_d{d}"] = dict(scan_us=ts, call_us=tc, two_calls_us=t2, d=d, M=M)
-            print(f"{'fogpr-' + rep:>14} {d:>4} {ts:9.1f} {tc:9.1f} {t2:10.1f}")
+            tcf, _ = time_calls(model, params, X, Y, M, min(T, 500), reps, fused=True)
+            res["fogpr"][f"{rep}_d{d}"] = dict(scan_us=ts, fused_scan_us=tf, call_us=tc,
+                                                fused_call_us=tcf, two_calls_us=t2, d=d, M=M)
+            print(f"{'fogpr-' + rep:>14} {d:>4} {ts:9.1f} {tf:10.1f} {tc:9.1f} {tcf:10.1f} {t2:10.1f}")
 
     print(f"\nStandard GPR (Cholesky refit every step) vs numpy/scipy, d=6")
     print(f"{'N':>6} {'jax scan µs':>12} {'numpy µs':>10}")
