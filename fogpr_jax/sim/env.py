@@ -269,7 +269,8 @@ class Env:
           key: PRNG key (goal direction and length).
           params: :class:`EnvParams` (goal_magnitude, goal_scale, materials).
         Returns:
-          :class:`EnvState` at the start, with ``goal_points`` (n_feedback, 3).
+          :class:`EnvState` at the start, with ``goal_points`` (n_feedback, 3); flagged
+          ``failed`` (and so frozen) if the scripted goal motion went unstable.
         """
         if self.backend == "warp":
             jax.debug.callback(_check_warp_material, jnp.stack(_material(params)))
