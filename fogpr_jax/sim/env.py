@@ -262,6 +262,11 @@ class Env:
         idx = jnp.asarray(self.info.vert_qposadr)[:, None] + jnp.arange(3)
         return jnp.asarray(self.info.vert_offset, self.dtype) + qpos[idx]
 
+    def true_feedback(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """(n_feedback, 3) noise-free feedback points (for success metrics; ``params`` unused)."""
+        del params
+        return self.points(state)[jnp.asarray(self.feedback_idx)]
+
     def reset(self, key: jax.Array, params: EnvParams) -> EnvState:
         """Start state (the settled scene) with a random reachable goal.
 

@@ -312,3 +312,12 @@ def test_sample_params_draws_the_named_fields_in_range_and_copies_the_rest(small
     np.testing.assert_array_equal(np.asarray(pb.mass_scale), np.full(500, float(base.mass_scale)))
     with pytest.raises(TypeError, match="unknown EnvParams"):
         sim.sample_params(base, jax.random.key(0), 2, stiffness=(1, 2))
+
+
+def test_true_feedback_is_the_noise_free_observation(small_c_envs):
+    env = small_c_envs["peg_in_hole_unstretchable"]
+    s = env.initial_state()
+    p = env.default_params()._replace(noise_std=jnp.asarray(0.0), dropout_prob=jnp.asarray(0.0))
+    np.testing.assert_array_equal(env.true_feedback(s, p), env.observe(s, p, jax.random.key(0)).feedback)
+    noisy = env.observe(s, p._replace(noise_std=jnp.asarray(0.01)), jax.random.key(0)).feedback
+    assert float(jnp.max(jnp.abs(noisy - env.true_feedback(s)))) > 1e-3
