@@ -15,4 +15,4 @@ tail: 50                 # steps at the end averaged for the final command norm
 env_overrides: {}
 modes:
   default: {}
-  quick: {steps: 120, random_steps: 80, capacity: 30, seeds: 2, tail: 10}
+  quick: {steps: 300, random_steps: 60, capacity: 30, seeds: 2, tail: 20}
