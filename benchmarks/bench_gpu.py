@@ -247,6 +247,10 @@ def bench_env(args, backend: str) -> dict:
         load_s = time.perf_counter() - t0
         p = env.default_params()
         for B in args.env_B:
+            if time.perf_counter() > args.deadline:
+                print(f"env {backend} {name} B={B}: skipped (--budget-s reached)", flush=True)
+                rows.append(dict(scene=name, backend=backend, B=B, skipped="budget"))
+                continue
             keys = jax.random.split(jax.random.PRNGKey(1), B)
             states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, p)
             dp = 2e-3 * jax.random.normal(jax.random.PRNGKey(2), (B, env.n_grippers, 3))
@@ -364,6 +368,10 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-set", action="append", default=[], help="extra --set for the sweep")
     ap.add_argument("--env-B", default="256,1024,4096")
     ap.add_argument("--env-world-steps", type=int, default=4096, help="world-steps timed per (scene, B)")
+    ap.add_argument("--budget-s", type=float, default=1e9,
+                    help="wall budget: env cases starting after it are skipped (a device call's limit)")
+    ap.add_argument("--ro-steps-phys", dest="ro_steps_phys_cli", type=int, default=None,
+                    help="closed-loop steps of the physics task (default 50)")
     a = ap.parse_args(argv)
     a.scenes = [s for s in a.scenes.split(",") if s]
     a.sweep_configs = [s for s in a.sweep_configs.split(",") if s]
@@ -378,6 +386,9 @@ def main(argv=None) -> int:
     else:
         a.M, a.gp_B, a.T, a.fill, a.reps = 300, [256, 1024, 4096], 20, 300, 5
         a.ro_B_synth, a.ro_steps_synth, a.ro_B_phys, a.ro_steps_phys = [256, 1024, 4096], 200, [256, 1024], 50
+    if a.ro_steps_phys_cli:
+        a.ro_steps_phys = a.ro_steps_phys_cli
+    a.deadline = time.perf_counter() + a.budget_s
     out = Path(a.out)
     print("device:", device_info(), flush=True)
     for part in a.parts.split(","):
