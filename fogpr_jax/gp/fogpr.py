@@ -98,6 +98,11 @@ def _materialize(live, *vecs):
     return tuple(eye @ V)
 
 
+def _matvec2(A, R):
+    """A @ R, R (M, 2): the fused step's one read of A (module-level so benchmarks can swap it)."""
+    return A @ R
+
+
 def _rank_update(A, live, *pairs):
     """A + Σ_k l_k r_kᵀ in one elementwise pass over A (see :func:`_materialize`)."""
     V = _materialize(live, *(v for pair in pairs for v in pair))
@@ -194,7 +199,7 @@ def fogpr(
         rhs = d if rank2 else b
         if fused:
             k_o = jnp.where(others, rbf_vector(state.X, dx_q, sig_rbf), 0)
-            AV = A @ jnp.stack([rhs, k_o], axis=1)  # the one read of A before the update pass
+            AV = _matvec2(A, jnp.stack([rhs, k_o], axis=1))  # the one read of A before the update
             Ai, Av, Ak = _materialize(live, A[i], AV[:, 0], AV[:, 1])
             g = Ai * full
         else:
