@@ -100,6 +100,13 @@ def gp_streams(T: int, B: int, d: int, seed: int, dtype):
     return tuple(jnp.asarray(a, dtype) for a in (X, Y, Q))
 
 
+MATVECS = {  # the fused step's read of A (fogpr._matvec2): a batched dot, or a reduction
+    "fused": None,
+    "fused_rowsum": lambda A, R: jnp.sum(A[..., :, :, None] * R[..., None, :, :], axis=-2),
+    "fused_colsum": lambda A, R: jnp.sum(A[..., :, :, None] * R[..., :, None, :], axis=-3),  # A = Aᵀ
+}
+
+
 def gp_step_fns(model, params, fused: bool):
     """(fill, run): ``run(states, X, Y, Q)`` scans T batched steps, the states donated."""
 
@@ -137,8 +144,14 @@ def bench_gp(args) -> dict:
             floor = 3 * nbytes / rate
             Xf, Yf, Qf = gp_streams(args.fill + args.T, B, d, seed=B, dtype=dtype)
             outs = {}
-            for variant in ("two_calls", "fused"):
-                run = gp_step_fns(model, params, fused=variant == "fused")
+            fogpr_mod = sys.modules["fogpr_jax.gp.fogpr"]  # the module (gp.fogpr is the builder)
+
+            for variant in ("two_calls",) + tuple(MATVECS):
+                saved = fogpr_mod._matvec2
+                if MATVECS.get(variant) is not None:
+                    fogpr_mod._matvec2 = MATVECS[variant]
+                model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=d, dtype=dtype)  # fresh trace
+                run = gp_step_fns(model, params, fused=variant != "two_calls")
                 states = jax.vmap(lambda _: model.init(params))(jnp.arange(B))
                 t0 = time.perf_counter()
                 states, _ = run(states, Xf[: args.fill], Yf[: args.fill], Qf[: args.fill])
@@ -164,6 +177,7 @@ def bench_gp(args) -> dict:
 
                 go()  # warm
                 t, ts = median_time(go, args.reps)
+                fogpr_mod._matvec2 = saved
                 per_step = t / args.T
                 outs[variant] = np.asarray(last["ys"])
                 row = dict(dtype=dtype_name, B=B, M=M, variant=variant, step_s=per_step,
@@ -179,10 +193,11 @@ def bench_gp(args) -> dict:
                       f"guards {row['guards']}", flush=True)
                 del states, box
             # Same inputs, same start: the two variants agree up to rounding.
-            a, b = outs["two_calls"], outs["fused"]
-            rel = float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300))
-            rows[-1]["fused_vs_two_calls_max_rel"] = rel
-            print(f"gp {dtype_name} B={B:5d} fused vs two calls: max rel diff {rel:.2e}", flush=True)
+            a = outs["two_calls"]
+            for k_, r_ in zip(MATVECS, rows[-len(MATVECS):]):
+                rel = float(np.max(np.abs(a - outs[k_])) / max(np.max(np.abs(a)), 1e-300))
+                r_["vs_two_calls_max_rel"] = rel
+                print(f"gp {dtype_name} B={B:5d} {k_} vs two calls: max rel diff {rel:.2e}", flush=True)
     comps = gp_components(args)
     return dict(gp=rows, components=comps, M=M, d=d, T=args.T, fill=args.fill, reps=args.reps)
 
