@@ -1,7 +1,7 @@
 """Experiment 2: selective forgetting, the controller output of FO-GPR vs standard GPR (paper §VI-A).
 
     python experiments/exp2_forgetting.py            # 700 steps, first 450 random (~2 min)
-    python experiments/exp2_forgetting.py --quick    # 300 steps, first 60 random, M = 30 (seconds)
+    python experiments/exp2_forgetting.py --quick    # 260 steps, first 40 random, M = 30 (~20 s)
 
 One episode of ``steps`` control steps per seed: the first ``random_steps`` commands come from a
 random controller (``controller.warmup_steps``: Gaussian moves of ``warmup_scale`` metres per

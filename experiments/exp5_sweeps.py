@@ -57,7 +57,15 @@ def main(argv=None) -> dict:
                 data = _common.run_sweep_config(cfg, data_dir / name)
             rep = report.write_report(data_dir / name, out / name)
             axes = list(spec.axis_keys)
-            rows = report.summarize(data, axes, ["success", "final_error", "sim_failed", "gp_guard"])
+            rows = report.summarize(data, axes, ["success", "initial_error", "final_error",
+                                                 "sim_failed", "gp_guard"])
+            # Where nothing succeeds the success/convergence heatmaps are blank: the final
+            # error still ranks the cells.
+            x, y = axes[0], axes[1] if len(axes) > 1 else None
+            facet = axes[2] if len(axes) > 2 else None
+            fig = report.heatmap_figure(data, x, y, "final_error", facet=facet)
+            err_png = _common.save_figure(fig, out / name / "heatmap_final_error.png")
+            rep = rep._replace(figures=tuple(rep.figures) + (err_png,))
             best = best_cell(data, axes)
             res[study] = {"rows": rows, "best": best, "wall_s": t.s, "report": rep.markdown,
                           "figures": list(rep.figures)}

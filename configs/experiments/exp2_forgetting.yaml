@@ -15,4 +15,4 @@ tail: 50                 # steps at the end averaged for the final command norm
 env_overrides: {}
 modes:
   default: {}
-  quick: {steps: 300, random_steps: 60, capacity: 30, seeds: 2, tail: 20}
+  quick: {steps: 260, random_steps: 40, capacity: 30, seeds: 2, tail: 10}
