@@ -61,10 +61,11 @@ def load_experiment_config(name: str, quick: bool, overrides: Sequence[str] = ()
 
 def load_plain_config(name: str, quick: bool, overrides: Sequence[str] = ()) -> dict:
     """A non-sweep experiment file: top-level settings, ``modes.quick``/``modes.default`` dicts
-    merged over them, then ``key=value`` overrides (top-level keys, values parsed as YAML)."""
+    merged over them, then ``key=value`` overrides (top-level keys, values parsed as YAML).
+    These live in ``configs/experiments/plain/``: they are not sweep configs."""
     import yaml
 
-    cfg = yaml.safe_load((CONFIGS / f"{name}.yaml").read_text()) or {}
+    cfg = yaml.safe_load((CONFIGS / "plain" / f"{name}.yaml").read_text()) or {}
     modes = cfg.pop("modes", {}) or {}
     cfg.update(modes.get("quick" if quick else "default", {}) or {})
     for item in overrides:

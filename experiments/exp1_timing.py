@@ -16,7 +16,7 @@ Each N needs its own standard-GPR program (its buffer size is static); FO-GPR's 
 same for every N. FO-GPR is filled by its N real updates; standard GPR's filled state is built
 directly (:func:`standard_state`, equal to N real updates, which would cost O(N⁴)).
 Also recorded: the number of points each model stores after the stream.
-Config: ``configs/experiments/exp1_timing.yaml``. Timings depend on the machine (noisy when
+Config: ``configs/experiments/plain/exp1_timing.yaml``. Timings depend on the machine (noisy when
 shared); rerun on a quiet one.
 """
 

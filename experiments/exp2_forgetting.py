@@ -13,7 +13,7 @@ The paper's claim: at the goal FO-GPR's output goes to zero, standard GPR's does
 random moves it still holds bias the prediction at δx ≈ 0).
 
 Scene: the physics-free synthetic rope (``fogpr_jax.sim.synthetic``, 6-D features from 6-D
-grippers); config ``configs/experiments/exp2_forgetting.yaml``.
+grippers); config ``configs/experiments/plain/exp2_forgetting.yaml``.
 """
 
 from __future__ import annotations

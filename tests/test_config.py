@@ -206,7 +206,8 @@ def test_sweep_files_merge_over_their_base(tmp_path):
 
 
 @pytest.mark.parametrize("path", sorted(str(p.relative_to(REPO))
-                                        for p in (REPO / "configs").rglob("*.yaml")))
+                                        for p in (REPO / "configs").rglob("*.yaml")
+                                        if "plain" not in p.parts))  # non-sweep script settings
 def test_every_shipped_config_resolves(path):
     spec = C.resolve(C.load_config(REPO / path))
     assert spec.structural["task"] in C.TASKS
