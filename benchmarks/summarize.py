@@ -1,0 +1,110 @@
+"""Print the README's benchmark tables from the JSON that the benchmark scripts saved.
+
+Usage: python benchmarks/summarize.py > /tmp/tables.md   (no JAX, reads benchmarks/results/)
+The README's tables are pasted from this output, so they match what the benchmarks measured.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def _load(name):
+    p = RESULTS / f"{name}.json"
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def _table(head, rows):
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def gp():
+    d = _load("gp")
+    if not d:
+        return ""
+    f = d["fogpr"]
+    rows = [(k.split("_")[0], v["d"], f"{v['scan_us']:.0f}", f"{v['call_us']:.0f}")
+            for k, v in f.items()]
+    s = ["**FO-GPR update + predict per step** (M = 300, p = 6, float64, one thread; µs)",
+         _table(["replacement", "d", "in a scan", "per Python call"], rows), ""]
+    n = d["numpy_refit"]
+    rows = [(N, f"{v['scan_us']:.0f}", f"{n[N]['us']:.0f}") for N, v in d["standard_gpr"].items()]
+    s += ["**Standard GPR** (Cholesky refit every step) vs numpy/scipy refit + predict (µs)",
+          _table(["N", "JAX, in a scan", "numpy/scipy"], rows), "",
+          f"FO-GPR in a scan vs numpy/scipy refit at N = 300: **{d['speedup_vs_numpy_N300']:.0f}×**.",
+          ""]
+    dr = d["drift"]
+    ns = list(dr["stable"])
+    rows = [(v, *(f"{dr[v][n]['rel_err']:.1e}" for n in ns)) for v in dr]
+    s += ["**Drift**: relative error of the predicted mean vs an exact GP on the stored points "
+          "after n replacements (σ_n = 1e-3)", _table(["variant", *ns], rows), ""]
+    vm = d.get("vmap", {})
+    if vm:
+        rows = [(B, f"{v['batch_us'] / 1e3:.1f}", f"{v['per_model_us']:.0f}") for B, v in vm.items()]
+        s += ["**vmapped FO-GPR** (one jitted call per batch step, CPU)",
+              _table(["B", "ms / batch step", "µs / model"], rows), ""]
+    s.append(f"_{d['meta'].get('time', '')}, load average {d['meta'].get('loadavg', ['?'])[0]:.1f}_")
+    return "\n".join(s)
+
+
+def features():
+    d = _load("features")
+    if not d:
+        return ""
+    rows = {}
+    for r in d["rows"]:
+        rows.setdefault(r["spec"], {})[(r["N"], r["B"])] = r["ms_per_set"]
+    Ns = sorted({r["N"] for r in d["rows"]})
+    head = ["spec", *(f"N={n}" for n in Ns), "N=1000, B=64"]
+    body = [(spec, *(f"{v.get((n, 1), float('nan')):.2f}" for n in Ns),
+             f"{v.get((1000, 64), float('nan')):.2f}") for spec, v in rows.items()]
+    sm = d["smoothness"]
+    return "\n".join([
+        "**Features**, ms per point set (one thread, float32 points, median)",
+        _table(head, body), "",
+        f"Soft vs hard histogram bins on a slowly bending towel: largest per-step change "
+        f"{sm['soft']['max_dx']:.4f} vs {sm['hard']['max_dx']:.4f}."])
+
+
+def controller():
+    d = _load("controller")
+    if not d:
+        return ""
+    rows = [(r["kind"], r["d"], r["M"], f"{r['per_call_us']:.0f}", f"{r['in_scan_us']:.0f}",
+             f"{r['rate_hz']:.0f}") for r in d["rows"]]
+    return "\n".join(["**Controller step** (learn + predict + sample; one thread)",
+                      _table(["model", "d", "M", "µs per call", "µs in a scan", "Hz per call"],
+                             rows)])
+
+
+def sim():
+    d = _load("sim_cpu")
+    out = []
+    if d:
+        tab = {}
+        for r in d["rows"]:
+            tab.setdefault((r["scene"], r["backend"], r["substeps"]), {})[r["B"]] = r["steps_per_s"]
+        Bs = sorted({r["B"] for r in d["rows"]})
+        rows = [(sc, be, sub, *(f"{v.get(B, float('nan')):.0f}" for B in Bs))
+                for (sc, be, sub), v in sorted(tab.items())]
+        out += ["**Scenes**, env-steps/s on this CPU (one env-step = `substeps` physics steps)",
+                _table(["scene", "backend", "substeps", *(f"B={B}" for B in Bs)], rows), ""]
+    r = _load("robot")
+    if r:
+        rows = [(x["B"], f"{x['ik_step_ms']:.2f}", f"{x['ik_world_steps_per_s']:.0f}",
+                 f"{x['mjx_control_world_steps_per_s']:.0f}",
+                 f"{x['c_rollout_control_world_steps_per_s']:.0f}") for x in r["rows"]]
+        out += ["**Kinematic vs dynamic YuMi** per control step (world-steps/s)",
+                _table(["B", "IK step ms", "IK", "MJX dynamics", "MuJoCo C dynamics"], rows)]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    for part in (gp(), features(), controller(), sim()):
+        if part:
+            print(part, end="\n\n")
