@@ -49,7 +49,8 @@ class Material(NamedTuple):
 
     young_scale multiplies the flex membrane and bending stiffness (both ∝ E); bend_scale
     further multiplies bending only (∝ h³: a thicker/thinner sheet); damping_scale multiplies
-    the flex elasticity damping; mass_scale multiplies vertex masses and inertias.
+    the flex elasticity damping; mass_scale multiplies vertex masses and inertias
+    (and the vertex drag, which is per unit mass).
     """
 
     young_scale: jax.Array
@@ -119,6 +120,10 @@ class CRollout:
             body_mass=model.body_mass[self._vb].copy(),
             body_inertia=model.body_inertia[self._vb].copy(),
         )
+        # The scene's air drag is per unit mass (scenes.SceneConfig.drag): it scales with mass.
+        vb = self._vb[model.body_jntnum[self._vb] == 3]
+        self._vdof = (model.jnt_dofadr[model.body_jntadr[vb]][:, None] + np.arange(3)).ravel()
+        self._base_fields["dof_damping"] = model.dof_damping[self._vdof].copy()
 
     def _write_material(self, m: mujoco.MjModel, mat: np.ndarray) -> None:
         young, bend, damp, mass = (float(x) for x in mat)
@@ -128,6 +133,7 @@ class CRollout:
         m.flex_damping[:] = b["flex_damping"] * damp
         m.body_mass[self._vb] = b["body_mass"] * mass
         m.body_inertia[self._vb] = b["body_inertia"] * mass
+        m.dof_damping[self._vdof] = b["dof_damping"] * mass
         # Derived constants (dof_M0, invweights, the discrete integrator's M+K factor efm0_L)
         # depend on mass and stiffness: recompute them, or the physics is silently wrong.
         # With this the model equals MuJoCo's own compile of the scaled material (tested).

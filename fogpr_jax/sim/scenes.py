@@ -67,13 +67,14 @@ class SceneConfig:
       goal_magnitude, noise_std, dropout_prob: defaults of the matching EnvParams entries.
       friction: flex sliding friction (towel on the table).
       settle_time: seconds of physics (grippers still) that give the reset state.
-      drag: viscous damping on every flex vertex's slide joints [N·s/m per vertex], i.e. air
-        drag f = -drag·v. The paper's controller assumes a quasi-static object (the features
-        settle within one control step); an undamped hanging fabric is a pendulum (period
-        ~1 s) whose points lag a push by 2–3 control steps and keep swinging, so the learned
-        pairs (δx_t, δp_{t-1}) are wrong. ``drag ≈ 2·m_vertex·sqrt(g/L)`` damps the swing
-        critically (fastest settling); it is a model field (``dof_damping``), so the C and
-        Warp backends both get it.
+      drag: air drag per unit mass [1/s]: each flex vertex of mass m_i feels f = -drag·m_i·v
+        (written into its slide joints' ``dof_damping``, a model field, so the C and Warp
+        backends both get it; per unit mass, so a coarser test grid keeps the damping ratio).
+        The paper's controller assumes a quasi-static object (the features settle within one
+        control step); an undamped hanging fabric is a pendulum (period ~1 s) whose points lag
+        a push by 2–3 control steps and keep swinging, so the learned pairs (δx_t, δp_{t-1})
+        are wrong. ``drag = 2·sqrt(g/L)`` damps a pendulum of length L critically (fastest
+        settling). The C backend's ``mass_scale`` scales it too (it stays per unit mass).
     """
 
     name: str
@@ -137,8 +138,8 @@ _DEFAULTS = {
         goal_bias=((0.05, 0.0, 0.0), (-0.05, 0.0, 0.0)),
     ),
     # Hanging fabric held at its top corners; two hole points near the bottom edge.
-    # Quasi-static settings: the fabric (L ≈ 0.24 m, 81 vertices of 0.37 g) swings with
-    # sqrt(g/L) ≈ 6.4 rad/s, so drag = 0.005 ≈ 2·m·sqrt(g/L) is critical damping (settling time
+    # Quasi-static settings: the fabric (L ≈ 0.24 m) swings with sqrt(g/L) ≈ 6.4 rad/s, so
+    # drag = 13/s ≈ 2·sqrt(g/L) is critical damping (settling time
     # constant 1/ω ≈ 0.16 s), and a 0.5 s control period (10 ms × 50) lets the hole points
     # settle to ~80 % within the step of a push. The discrete integrator is stable at 10 ms here
     # (no contacts), so this costs 50 physics steps per control step (the default: 2 ms × 20).
@@ -147,14 +148,14 @@ _DEFAULTS = {
         vertical=True, pos=(0.0, 0.0, 0.45), mass=0.03, young=1e6, poisson=0.3,
         thickness=1e-3, damping=1e-3, grasp="top_corners", n_feedback=2,
         feature="peg_in_hole", goal_bias=((0.0, 0.04, 0.0), (0.0, 0.04, 0.0)),
-        drag=0.005, timestep=0.01, substeps=50, settle_time=3.0,
+        drag=13.0, timestep=0.01, substeps=50, settle_time=3.0,
     ),
     "peg_in_hole_stretchable": SceneConfig(
         name="peg_in_hole_stretchable", kind="shell", count=(9, 9), spacing=0.03,
         vertical=True, pos=(0.0, 0.0, 0.45), mass=0.03, young=1e4, poisson=0.3,
         thickness=1e-3, damping=1e-3, grasp="top_corners", n_feedback=2,
         feature="peg_in_hole", goal_bias=((-0.02, 0.04, 0.0), (0.02, 0.04, 0.0)),
-        drag=0.005, timestep=0.01, substeps=50, settle_time=3.0,
+        drag=13.0, timestep=0.01, substeps=50, settle_time=3.0,
     ),
     # A towel lying on the table, held at the two corners of its near edge; folding lifts them.
     "towel_folding": SceneConfig(
@@ -351,7 +352,7 @@ def build(cfg: SceneConfig) -> tuple[mujoco.MjModel, SceneInfo, mujoco.MjSpec]:
             eq.data[0:3] = v[vi] - home[gi]
             eq.solref = [cfg.solref_grasp, 1.0]
     if cfg.drag < 0:
-        raise ValueError(f"drag must be >= 0 [N·s/m], got {cfg.drag}")
+        raise ValueError(f"drag must be >= 0 [1/s], got {cfg.drag}")
     m = spec.compile()
     d = mujoco.MjData(m)
     bodies = m.flex_vertbodyid[m.flex_vertadr[0] : m.flex_vertadr[0] + m.flex_vertnum[0]]
@@ -363,7 +364,7 @@ def build(cfg: SceneConfig) -> tuple[mujoco.MjModel, SceneInfo, mujoco.MjSpec]:
         # dynamics apply model.dof_damping to every dof: write it into the compiled model and
         # re-derive the constants (mj_setConst), as the C backend does for materials.
         dofs = m.jnt_dofadr[m.body_jntadr[bodies]][:, None] + np.arange(3)
-        m.dof_damping[dofs.ravel()] = cfg.drag
+        m.dof_damping[dofs.ravel()] = cfg.drag * np.repeat(m.body_mass[bodies], 3)
         mujoco.mj_setConst(m, d)
     mujoco.mj_forward(m, d)
     offset = d.flexvert_xpos - d.qpos[qadr[:, None] + np.arange(3)]
