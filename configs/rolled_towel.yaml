@@ -16,13 +16,24 @@ model:
   forgetting: max_rowsum
   dtype: float64
   sigma_rbf: 0.6
-  sigma_n: 1.0e-3
+  # sigma_n: the physics' lag and residual motion make the pairs (dx_t, dp_{t-1}) noisy at
+  # the 10 % level of a step (dp_scale units); 1e-3 interpolates that noise and drifts off.
+  sigma_n: 0.1
   capacity: 200
 controller:
-  eta: 0.1
+  # eta 0.2: the query eta*(x_goal - x) stays within the feature steps the data holds.
+  eta: 0.2
   max_speed: 0.01
-  explore_scale: 0.002
+  # explore_scale: the exploration noise must stay below the 5 mm tolerance at the goal
+  # (steady-state std ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)); 2e-3 never settles.
+  explore_scale: 5.0e-4
   warmup_steps: 10
+  # 4 features from 6 gripper coordinates: learn each move's mirror (servo.py).
+  mirror: true
 env:
+  # Quasi-static physics (the paper's assumption): at the scene default (2 ms x 20) the object
+  # follows a 5 mm push by 22-34 % within the control step and rings after; 10 ms x 20 (the
+  # same 20 physics steps per control step, 0.2 s) with light air drag follows by 90 %.
+  overrides: {timestep: 0.01, substeps: 20, drag: 2.5}
   noise_std: 0.0
   dropout_prob: 0.0
