@@ -1,0 +1,98 @@
+"""What the quasi-static physics settings cost and buy, per scene: env-steps/s and step response.
+
+    python benchmarks/bench_quasi_static.py            # B in {1, 8}
+    python benchmarks/bench_quasi_static.py --quick    # B = 1, short scans
+
+Two settings per scene (C backend): ``before`` (drag 0, 2 ms x 20, the scenes' old defaults)
+and ``after`` (the task configs': peg-in-hole scene defaults drag 13/s, 10 ms x 50; rolled
+towel / plastic sheet ``env.overrides`` drag 2.5/s, 10 ms x 20). Step response: both grippers
+pushed 5 mm along x (peg: y, out of the fabric plane; strap/sheet: z) for 6 control steps, then
+held. ``follow`` = feature change in the first step / the change per step in steady motion
+(1 = quasi-static); ``residual`` = feature change two steps after the stop / the same (0 =
+quasi-static). Env-steps/s as ``bench_sim.py`` (``jit(scan(vmap(env.step)))``, best of 2).
+Numbers from a shared machine are noisy: rerun on a quiet one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+
+import fogpr_jax
+
+fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fogpr_jax import features, sim  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("bench_sim", os.path.join(os.path.dirname(__file__), "bench_sim.py"))
+bench_sim = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench_sim)
+
+BEFORE = dict(drag=0.0, timestep=0.002, substeps=20)
+SETTINGS = {
+    "peg_in_hole_stretchable": (1, BEFORE, {}),
+    "peg_in_hole_unstretchable": (1, BEFORE, {}),
+    "rolled_towel": (2, {}, dict(drag=2.5, timestep=0.01, substeps=20)),
+    "plastic_sheet": (2, {}, dict(drag=2.5, timestep=0.01, substeps=20)),
+}
+
+
+def step_response(env, axis: int) -> dict:
+    spec = features.make_spec(env.feature, **dict(env.feature_kwargs))
+    p = env.default_params()
+    s = env.initial_state()
+    step = jax.jit(env.step)
+    ones = jnp.ones(env.n_feedback, bool)
+    feat = lambda s: np.asarray(features.compute(spec, env.true_feedback(s), ones)[0])  # noqa: E731
+    d = np.zeros((env.n_grippers, 3))
+    d[:, axis] = 0.005
+    xs = [feat(s)]
+    for t in range(9):
+        s = step(s, p, jnp.asarray(d if t < 6 else 0 * d))
+        xs.append(feat(s))
+    dx = np.diff(np.stack(xs), axis=0)
+    steady = np.linalg.norm(dx[4])
+    return dict(follow=float(np.linalg.norm(dx[0]) / steady), residual=float(np.linalg.norm(dx[7]) / steady))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    batches = [1] if args.quick else [1, 8]
+    T = 5 if args.quick else 10
+    out = args.out or f"benchmarks/results/quasi_static{'_quick' if args.quick else ''}.json"
+    rows = []
+    print(f"{'scene':26s} {'setting':7s} {'dt ms':>6s} {'sub':>4s} {'follow':>7s} {'resid':>6s} "
+          + " ".join(f"{'B=' + str(b) + ' st/s':>11s}" for b in batches))
+    for name, (axis, before, after) in SETTINGS.items():
+        for label, ov in (("before", before), ("after", after)):
+            env = sim.load(name, backend="c", **ov)
+            r = dict(scene=name, setting=label, overrides=ov, timestep=env.config.timestep,
+                     substeps=env.config.substeps, drag=env.config.drag, **step_response(env, axis))
+            for B in batches:
+                r[f"steps_per_s_B{B}"] = bench_sim.bench(env, B, T, reps=2)["steps_per_s"]
+            rows.append(r)
+            print(f"{name:26s} {label:7s} {1e3 * r['timestep']:6.0f} {r['substeps']:4d} {r['follow']:7.2f} "
+                  f"{r['residual']:6.2f} " + " ".join(f"{r[f'steps_per_s_B{b}']:11.1f}" for b in batches), flush=True)
+    meta = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
+                jax=jax.__version__, mujoco=mujoco.__version__, quick=args.quick,
+                note="shared 2-core machine while other engineers ran; rerun on a quiet machine")
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    with open(out, "w") as f:
+        json.dump(dict(meta=meta, rows=rows), f, indent=1)
+    print(f"saved {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
