@@ -129,6 +129,12 @@ _DEFAULTS = {
         young=1e6, poisson=0.3, thickness=0.02, damping=2e-3, radius=0.006, grasp="ends",
         n_feedback=5, feature="rolled_towel",
         goal_bias=((0.06, 0.0, 0.03), (-0.06, 0.0, 0.03)),
+        # Quasi-static (see peg_in_hole below): at 2 ms x 20 the strap follows a 5 mm push by
+        # 27 % within the control step and rings after (30 % of a step two steps after a stop);
+        # 5 ms x 20 (0.1 s, the same 20 physics steps per control step) with light drag follows
+        # by ~70 % and settles in the next step. (10 ms follows by 90 %, but there 50 CG
+        # iterations leave the state sensitive at 1e-7 to round-off in the inputs.)
+        drag=2.5, timestep=0.005,
     ),
     # A plastic sheet: E·h large (no stretch) with bending E·h³/12 small enough to bend.
     "plastic_sheet": SceneConfig(
@@ -136,6 +142,8 @@ _DEFAULTS = {
         young=2e8, poisson=0.35, thickness=5e-4, damping=1e-3, grasp="short_edges",
         n_feedback=25, feature="plastic_sheet",
         goal_bias=((0.05, 0.0, 0.0), (-0.05, 0.0, 0.0)),
+        # As the rolled towel: 36 % -> ~80 % of a push within its control step, same cost.
+        drag=2.5, timestep=0.005,
     ),
     # Hanging fabric held at its top corners; two hole points near the bottom edge.
     # Quasi-static settings: the fabric (L ≈ 0.24 m) swings with sqrt(g/L) ≈ 6.4 rad/s, so
