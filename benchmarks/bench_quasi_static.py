@@ -4,8 +4,8 @@
     python benchmarks/bench_quasi_static.py --quick    # B = 1, short scans
 
 Two settings per scene (C backend): ``before`` (drag 0, 2 ms x 20, the scenes' old defaults)
-and ``after`` (the task configs': peg-in-hole scene defaults drag 13/s, 10 ms x 50; rolled
-towel / plastic sheet ``env.overrides`` drag 2.5/s, 10 ms x 20). Step response: both grippers
+and ``after`` (the scene defaults now: peg-in-hole drag 13/s, 10 ms x 50; rolled towel / plastic
+sheet drag 2.5/s, 5 ms x 20). Step response: both grippers
 pushed 5 mm along x (peg: y, out of the fabric plane; strap/sheet: z) for 6 control steps, then
 held. ``follow`` = feature change in the first step / the change per step in steady motion
 (1 = quasi-static); ``residual`` = feature change two steps after the stop / the same (0 =
@@ -40,8 +40,8 @@ BEFORE = dict(drag=0.0, timestep=0.002, substeps=20)
 SETTINGS = {
     "peg_in_hole_stretchable": (1, BEFORE, {}),
     "peg_in_hole_unstretchable": (1, BEFORE, {}),
-    "rolled_towel": (2, {}, dict(drag=2.5, timestep=0.01, substeps=20)),
-    "plastic_sheet": (2, {}, dict(drag=2.5, timestep=0.01, substeps=20)),
+    "rolled_towel": (2, BEFORE, {}),
+    "plastic_sheet": (2, BEFORE, {}),
 }
 
 

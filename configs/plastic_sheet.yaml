@@ -31,9 +31,5 @@ controller:
   # 4 features from 6 gripper coordinates: learn each move's mirror (servo.py).
   mirror: true
 env:
-  # Quasi-static physics (the paper's assumption): at the scene default (2 ms x 20) the object
-  # follows a 5 mm push by 22-34 % within the control step and rings after; 10 ms x 20 (the
-  # same 20 physics steps per control step, 0.2 s) with light air drag follows by 90 %.
-  overrides: {timestep: 0.01, substeps: 20, drag: 2.5}
   noise_std: 0.0
   dropout_prob: 0.0
