@@ -24,6 +24,8 @@ class ToyGP(NamedTuple):
 class ToyCtrl(NamedTuple):
     eta: float = 0.5
     max_speed: float = 0.01
+    explore_scale: float = 0.002  # fields the embedded default pins (ignored by the toy)
+    warmup_steps: int = 0
 
 
 class ToyEnv(NamedTuple):
