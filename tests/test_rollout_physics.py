@@ -8,7 +8,7 @@ stay finite and no world may fail. The factors are below what the full-size swee
 configs/*.yaml), above what an open loop (zero command) gives: it keeps the initial error.
 Measured (4 seeds, 60 steps; final/initial error median, successes within 5 mm): peg
 unstretchable 0.14, 2/4; peg stretchable 0.05, 3/4; rolled towel 0.05, 2/4; plastic sheet
-0.10, 1/4. 60 steps are short: the full-size sweeps (150 steps) converge on more seeds.
+0.10, 1/4; towel folding 0.54, 0/4. 60 steps are short: the full-size sweeps (150 steps) converge on more seeds.
 """
 
 import jax
@@ -27,6 +27,10 @@ SCENES = {
     "peg_in_hole_stretchable": (dict(count=(5, 5), spacing=0.06), True, 60, 0.2, 2),
     "rolled_towel": (dict(count=(7, 3), spacing=0.08), True, 60, 0.15, 1),
     "plastic_sheet": (dict(count=(5, 4), spacing=0.08), True, 60, 0.3, 1),
+    # 135-D histogram: the error falls fast and then plateaus (seen full size, 6 seeds x 150
+    # steps: 1.2 -> 0.35 within 15 steps, no success at 0.02; this grid: median shrink 0.54);
+    # only the shrink is asserted: towel folding is not solved yet.
+    "towel_folding": (dict(count=(6, 6), spacing=0.064), True, 60, 0.7, 0),
 }
 
 
