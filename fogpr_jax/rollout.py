@@ -102,7 +102,7 @@ def make_rollout(
 
     Args:
       env: a scene (``fogpr_jax.sim.load(...)``): ``reset``, ``step``, ``observe``,
-        ``default_params``, ``feature``/``feature_kwargs``, ``n_grippers``, ``max_step``.
+        ``true_feedback``, ``default_params``, ``feature``/``feature_kwargs``, ``n_grippers``, ``max_step``.
       model: a ``fogpr_jax.gp.Model`` with ``dim_x`` = the scene's feature size and
         ``dim_y = 3 * env.n_grippers``.
       n_steps: control steps per episode (static).
@@ -128,7 +128,6 @@ def make_rollout(
         )
     ctrl = servo(model, env.n_grippers, sample=sample, mirror=mirror)
     dtype = getattr(model, "dtype", None) or jnp.float64
-    true_feedback = getattr(env, "true_feedback", None)
 
     def feats(points, mask):
         x, valid = features_lib.compute(spec, points, mask)
@@ -144,13 +143,9 @@ def make_rollout(
         )
 
     def error_of(env_state, p_env, x_goal):
-        if true_feedback is not None:
-            pts = true_feedback(env_state, p_env)
-            x_true, _ = feats(pts, jnp.ones(pts.shape[:1], bool))
-        else:  # scenes without a noise-free view: the observed features
-            obs = env.observe(env_state, p_env._replace(noise_std=0.0, dropout_prob=0.0),
-                              jax.random.PRNGKey(0))
-            x_true, _ = feats(obs.feedback, obs.feedback_mask)
+        # Metrics use the noise-free feedback points (every scene provides true_feedback).
+        pts = env.true_feedback(env_state, p_env)
+        x_true, _ = feats(pts, jnp.ones(pts.shape[:1], bool))
         return jnp.linalg.norm(x_true - x_goal)
 
     def run(params: RolloutParams, key) -> tuple[Metrics, Trace]:
