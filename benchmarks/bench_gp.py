@@ -38,7 +38,8 @@ P = 6
 
 
 def stream(n, d, p=P, step=0.03, seed=0):
-    """Random-walk δx and a smooth δp (same generator as tests/gp/conftest.py)."""
+    """Random-walk δx and a smooth δp: the walk of tests/gp/conftest.py, with the target's
+    weights scaled by 1/sqrt(d/6) so that d = 135 stays as smooth as d = 6."""
     r = np.random.default_rng(seed)
     # A slow AR(1) walk (ρ = 0.995, stationary std ≈ 10·step): dense, redundant inputs like the
     # paper's feature velocities, and bounded, so a long stream stays in a fixed region.

@@ -612,6 +612,18 @@ def _freeze(x):
     return x
 
 
+def _numeric_fields_of(key: str):
+    """Check that ``key`` names a numeric field of a section; return that section's field names
+    (None where the section's params class is only known once the task is built)."""
+    sec = key.partition(".")[0]
+    if sec not in SECTIONS or "." not in key:
+        raise _unknown(key)
+    fields = _params_class_fields(SECTIONS[sec])
+    if fields is not None and key.split(".")[1] not in fields:
+        raise _unknown(key)
+    return fields
+
+
 def resolve(cfg: Mapping) -> SweepSpec:
     """Validate a config dict and return the frozen :class:`SweepSpec`.
 
@@ -641,12 +653,7 @@ def resolve(cfg: Mapping) -> SweepSpec:
         f = _structural_field(key)
         if f is not None:
             continue
-        sec = key.partition(".")[0]
-        if sec not in SECTIONS or "." not in key:
-            raise _unknown(key)
-        fields = _params_class_fields(SECTIONS[sec])
-        if fields is not None and key.split(".")[1] not in fields:
-            raise _unknown(key)
+        fields = _numeric_fields_of(key)
         if fields is None and (isinstance(v, (str, bool)) or not isinstance(v, numbers.Real)):
             # A non-number under an unchecked section: most likely a misspelt structural key.
             near = difflib.get_close_matches(key, known_keys(), n=1, cutoff=0.75)
@@ -674,12 +681,7 @@ def resolve(cfg: Mapping) -> SweepSpec:
                 raise ConfigError(akey, f"{key} cannot be swept (it is not an axis key)")
             s_axes.append((key, tuple(_check_structural(key, f, v) for v in vals)))
             continue
-        sec = key.partition(".")[0]
-        if sec not in SECTIONS or "." not in key:
-            raise _unknown(key)
-        fields = _params_class_fields(SECTIONS[sec])
-        if fields is not None and key.split(".")[1] not in fields:
-            raise _unknown(key)
+        _numeric_fields_of(key)
         for v in vals:
             _check_numeric_type(key, v)
         numeric.pop(key, None)  # the axis wins over a pinned value
