@@ -26,9 +26,31 @@ import sys
 import time
 from pathlib import Path
 
+import subprocess
+
 import fogpr_jax
 
-fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
+
+def _cpu_flag_ok() -> bool:
+    """Whether this jaxlib still knows ``--xla_cpu_use_fusion_emitters`` (XLA dies on unknown flags).
+
+    The flag only matters for MJX on a CPU backend; newer XLA releases dropped it, and a process
+    whose XLA_FLAGS names an unknown flag aborts at backend start. A child process tries it first
+    (a few seconds); FOGPR_MJX_CPU_FLAG=0/1 skips the probe.
+    """
+    forced = os.environ.get("FOGPR_MJX_CPU_FLAG")
+    if forced is not None:
+        return forced != "0"
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
+    r = subprocess.run([sys.executable, "-c", "import jax, jax.numpy as j; j.ones(1).block_until_ready()"],
+                       env=env, capture_output=True, text=True)
+    if r.returncode != 0:
+        print("setup: this XLA rejects --xla_cpu_use_fusion_emitters; running without it", flush=True)
+    return r.returncode == 0
+
+
+fogpr_jax.setup(x64=True, mjx_cpu_flags=_cpu_flag_ok())
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -139,6 +161,10 @@ def bench_gp(args) -> dict:
         model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=d, dtype=dtype)
         item = np.dtype(dtype).itemsize
         for B in args.gp_B:
+            if time.perf_counter() > args.deadline:
+                print(f"gp {dtype_name} B={B}: skipped (--budget-s reached)", flush=True)
+                rows.append(dict(dtype=dtype_name, B=B, M=M, skipped="budget"))
+                continue
             nbytes = B * M * M * item
             rate = copy_rate(nbytes, dtype, args.reps)
             floor = 3 * nbytes / rate
@@ -153,14 +179,16 @@ def bench_gp(args) -> dict:
                 model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=d, dtype=dtype)  # fresh trace
                 run = gp_step_fns(model, params, fused=variant != "two_calls")
                 states = jax.vmap(lambda _: model.init(params))(jnp.arange(B))
-                t0 = time.perf_counter()
-                states, _ = run(states, Xf[: args.fill], Yf[: args.fill], Qf[: args.fill])
-                jax.block_until_ready(states)
-                fill_s = time.perf_counter() - t0
                 Xs, Ys, Qs = Xf[args.fill:], Yf[args.fill:], Qf[args.fill:]
                 c0 = time.perf_counter()
                 compiled = run.lower(states, Xs, Ys, Qs).compile()
                 compile_s = time.perf_counter() - c0
+                # Fill to capacity with the same T-step program (one compile per variant and B).
+                t0 = time.perf_counter()
+                for i in range(0, args.fill, args.T):
+                    states, _ = compiled(states, Xf[i:i + args.T], Yf[i:i + args.T], Qf[i:i + args.T])
+                jax.block_until_ready(states)
+                fill_s = time.perf_counter() - t0
                 try:
                     ca = compiled.cost_analysis()
                     ca = ca[0] if isinstance(ca, (list, tuple)) else ca
@@ -254,7 +282,9 @@ def bench_env(args, backend: str) -> dict:
             continue
         t0 = time.perf_counter()
         try:
-            env = sim.load(name) if name == "synthetic" else sim.load(name, backend=backend)
+            # Warp preallocates contact memory for the largest batch (sim.load's max_worlds).
+            env = sim.load(name) if name == "synthetic" else sim.load(
+                name, backend=backend, max_worlds=max(args.env_B))
         except Exception as e:  # report and go on: one scene must not stop the table
             print(f"env {name} {backend}: load failed: {type(e).__name__}: {e}", flush=True)
             rows.append(dict(scene=name, backend=backend, error=f"{type(e).__name__}: {e}"))
@@ -384,7 +414,7 @@ def main(argv=None) -> int:
     ap.add_argument("--env-B", default="256,1024,4096")
     ap.add_argument("--env-world-steps", type=int, default=4096, help="world-steps timed per (scene, B)")
     ap.add_argument("--budget-s", type=float, default=1e9,
-                    help="wall budget: env cases starting after it are skipped (a device call's limit)")
+                    help="wall budget: gp and env cases starting after it are skipped (a device call's limit)")
     ap.add_argument("--ro-steps-phys", dest="ro_steps_phys_cli", type=int, default=None,
                     help="closed-loop steps of the physics task (default 50)")
     a = ap.parse_args(argv)
@@ -401,6 +431,7 @@ def main(argv=None) -> int:
     else:
         a.M, a.gp_B, a.T, a.fill, a.reps = 300, [256, 1024, 4096], 20, 300, 5
         a.ro_B_synth, a.ro_steps_synth, a.ro_B_phys, a.ro_steps_phys = [256, 1024, 4096], 200, [256, 1024], 50
+    assert a.fill % a.T == 0, "the fill runs the T-step program fill / T times"
     if a.ro_steps_phys_cli:
         a.ro_steps_phys = a.ro_steps_phys_cli
     a.deadline = time.perf_counter() + a.budget_s
