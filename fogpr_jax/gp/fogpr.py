@@ -27,6 +27,11 @@ non-finite pivot (g_i), Schur complement s or det(C) skips the point (the GP par
 is unchanged, ``n_guard`` += 1); :func:`refactor` rebuilds A⁻¹ from the stored points. A
 non-finite W step (plain SGD diverges once mean_lr·‖δx‖² > 2) is dropped and counted too.
 
+Online hyperparameters (off by default): with ``params.hyper_every`` = K > 0, every K accepted
+updates take ``params.hyper_steps`` optax steps on the negative log marginal likelihood of the
+stored points w.r.t. log σ_RBF and log σ_n, then A⁻¹ is rebuilt at the new values (see
+:mod:`fogpr_jax.gp.hyper`). The values in use live in the state (``sigma_rbf``, ``sigma_n``).
+
 Precision: float64. At σ_n = 1e-3, σ_n² is ~8 ulp of float32's unit diagonal and even the
 exact inverse rounded to float32 is 10–20 % off; float32 is offered only for σ_n ≥ 0.05
 (tests/gp/test_fogpr.py bounds it).
@@ -41,14 +46,14 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from fogpr_jax.gp import _common
+from fogpr_jax.gp import _common, hyper
 from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.forgetting import get_forgetting
-from fogpr_jax.gp.kernels import rbf_gram, rbf_vector
+from fogpr_jax.gp.kernels import rbf_vector
 from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
 from fogpr_jax.gp.params import GPParams
 
-__all__ = ["FOGPRState", "fogpr", "refactor", "REPLACEMENTS"]
+__all__ = ["FOGPRState", "fogpr", "refactor", "adapt_hyper", "REPLACEMENTS"]
 
 REPLACEMENTS = ("stable", "rank2")
 
@@ -64,6 +69,9 @@ class FOGPRState(NamedTuple):
       t_in: (M,) int32 update index at which the slot was filled.
       count: points stored.  n_updates: accepted observations.
       n_skipped: non-finite observations skipped.  n_guard: numerical guard events.
+      sigma_rbf, sigma_n: () hyperparameters learned online (``params.hyper_every`` > 0; used
+        instead of params' then), initialised from params.
+      n_hyper: adaptations run.  n_hyper_clamped: hyperparameter steps clipped to a bound.
     """
 
     X: jax.Array
@@ -78,6 +86,10 @@ class FOGPRState(NamedTuple):
     n_updates: jax.Array
     n_skipped: jax.Array
     n_guard: jax.Array
+    sigma_rbf: jax.Array
+    sigma_n: jax.Array
+    n_hyper: jax.Array
+    n_hyper_clamped: jax.Array
 
 
 def _tiny(dtype):
@@ -120,6 +132,7 @@ def fogpr(
     replacement: str = "stable",
     optimizer: optax.GradientTransformation | None = None,
     dtype=jnp.float64,
+    hyper_optimizer: optax.GradientTransformation | None = None,
 ) -> Model:
     """Build an FO-GPR model with static shapes.
 
@@ -132,6 +145,9 @@ def fogpr(
       optimizer: optax transformation for W, built with rate 1 (``params.mean_lr`` scales it);
         default ``optax.sgd(1.0)``.
       dtype: float64 (default; needs ``fogpr_jax.setup()``) or float32 (σ_n ≥ 0.05 only).
+      hyper_optimizer: optax transformation for θ = (log σ_RBF, log σ_n), built with rate 1
+        (``params.hyper_lr`` scales it); default ``optax.adam(1.0)``. Its state starts fresh
+        at each adaptation. Used only while ``params.hyper_every`` > 0.
 
     Returns:
       ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict)``.
@@ -144,6 +160,7 @@ def fogpr(
     dt = _common.resolve_dtype(dtype)
     forget = get_forgetting(forgetting)
     opt = default_mean_optimizer() if optimizer is None else optimizer
+    hopt = _DEFAULT_HYPER_OPT if hyper_optimizer is None else hyper_optimizer
     rank2 = replacement == "rank2"
     slots = np.arange(M)
 
@@ -164,6 +181,10 @@ def fogpr(
             n_updates=z32,
             n_skipped=z32,
             n_guard=z32,
+            sigma_rbf=jnp.asarray(params.sigma_rbf, dt),
+            sigma_n=jnp.asarray(params.sigma_n, dt),
+            n_hyper=z32,
+            n_hyper_clamped=z32,
         )
 
     def core(state: FOGPRState, params: GPParams, dx, dp, dx_q=None):
@@ -178,8 +199,8 @@ def fogpr(
         if fused:
             dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
-        sig_rbf = jnp.asarray(params.sigma_rbf, dt)
-        c = 1 + jnp.asarray(params.sigma_n, dt) ** 2
+        sig_rbf, sig_n = _sigmas(state, params)
+        c = 1 + sig_n**2
         cap = jnp.clip(jnp.asarray(params.capacity, jnp.int32), 1, M)
         tiny = _tiny(dt)
 
@@ -265,14 +286,25 @@ def fogpr(
             n_skipped=state.n_skipped + jnp.where(ok_in, 0, one),
             n_guard=state.n_guard + jnp.where(ok_in & ~ok_g, one, 0) + jnp.where(ok_in & ~ok_w, one, 0),
         )
+        # Adaptation: a branch (also under vmap, see hyper.cond_any), so K = 0 costs one test.
+        every = jnp.asarray(params.hyper_every, jnp.int32)
+        due = ok_in & (every > 0) & (jnp.mod(new.n_updates, jnp.maximum(every, 1)) == 0)
         if not fused:
-            return new
+            return hyper.cond_any(due, lambda op: _adapt(op[0], op[1], hopt), lambda op: op[0],
+                                  (new, params))
         kappa = jnp.where(new.mask[i], rbf_vector(new.X[i][None], dx_q, sig_rbf)[0], 0)
         v = Ak + kappa * Ai
         for l_k, r_k in pairs:
             v = v + l_k * (jnp.dot(r_k, k_o) + kappa * r_k[i])
         k_star = jnp.where(at_i, kappa, k_o)
-        return new, _predict_from(new, dx_q, k_star, v)
+        out = _predict_from(new, dx_q, k_star, v)
+
+        def adapt_and_predict(op):
+            s = _adapt(op[0], op[1], hopt)
+            return s, _predict(s, op[1], op[2])
+
+        return hyper.cond_any(due, adapt_and_predict, lambda op: (op[0], op[3]),
+                              (new, params, dx_q, out))
 
     def update(state: FOGPRState, params: GPParams, dx, dp) -> FOGPRState:
         return core(state, params, dx, dp)
@@ -289,11 +321,23 @@ def fogpr(
         """Posterior mean (p,) with the current W and latent variance () at δx_q (d,)."""
         _common.check_params(params)
         dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
-        k_star = jnp.where(state.mask, rbf_vector(state.X, dx_q, jnp.asarray(params.sigma_rbf, dt)), 0)
-        return _predict_from(state, dx_q, k_star, state.A_inv @ k_star)
+        return _predict(state, params, dx_q)
 
     return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "fogpr", dt,
                  update_predict=jax.jit(update_predict))
+
+
+def _sigmas(state: FOGPRState, params: GPParams):
+    """(σ_RBF, σ_n) in use: the state's learned values while ``params.hyper_every`` > 0."""
+    dt = state.A_inv.dtype
+    on = jnp.asarray(params.hyper_every) > 0
+    return (jnp.where(on, state.sigma_rbf, jnp.asarray(params.sigma_rbf, dt)),
+            jnp.where(on, state.sigma_n, jnp.asarray(params.sigma_n, dt)))
+
+
+def _predict(state: FOGPRState, params: GPParams, dx_q):
+    k_star = jnp.where(state.mask, rbf_vector(state.X, dx_q, _sigmas(state, params)[0]), 0)
+    return _predict_from(state, dx_q, k_star, state.A_inv @ k_star)
 
 
 def _predict_from(state: FOGPRState, dx_q, k_star, v):
@@ -307,16 +351,72 @@ def refactor(state: FOGPRState, params: GPParams) -> FOGPRState:
     """Rebuild ``A_inv`` (and row sums) from the stored points by Cholesky, O(M³).
 
     Use it to recover after guard events or to reset accumulated round-off. Empty slots stay
-    zero. Returns the state with new ``A_inv`` and ``rowsum``.
+    zero. Uses the σ's in use (the state's while ``params.hyper_every`` > 0). Returns the state
+    with new ``A_inv`` and ``rowsum``.
     """
+    sig_rbf, sig_n = _sigmas(state, params)
+    A_inv, rowsum, _, _ = hyper.inverse_gram(hyper.sq_dists(state.X), state.mask, sig_rbf, sig_n)
+    return state._replace(A_inv=A_inv, rowsum=rowsum)
+
+
+def adapt_hyper(state: FOGPRState, params: GPParams,
+                optimizer: optax.GradientTransformation | None = None) -> FOGPRState:
+    """One adaptation now: ``params.hyper_steps`` steps on the evidence, then A⁻¹ rebuilt.
+
+    What FO-GPR's update runs every ``params.hyper_every`` accepted updates (see
+    :mod:`fogpr_jax.gp.hyper`), callable on its own (e.g. after a warm-up, whatever
+    ``hyper_every``). Starts from ``state.sigma_rbf``, ``state.sigma_n``.
+
+    Args:
+      state: an FO-GPR state.  params: its params (steps, rate and bounds are read from it).
+      optimizer: the model's ``hyper_optimizer`` (default Adam, as ``gp.fogpr``'s default).
+
+    Returns:
+      the state with new ``sigma_rbf``, ``sigma_n``, ``A_inv``, ``rowsum`` and counters
+      (``n_hyper`` += 1; clips in ``n_hyper_clamped``; dropped steps in ``n_guard``).
+    """
+    _common.check_params(params)
+    return _adapt_jit(state, params, _DEFAULT_HYPER_OPT if optimizer is None else optimizer)
+
+
+def _adapt(state: FOGPRState, params: GPParams, opt) -> FOGPRState:
     dt = state.A_inv.dtype
-    m = state.mask
-    K = rbf_gram(state.X, state.X, jnp.asarray(params.sigma_rbf, dt))
-    A = jnp.where(m[:, None] & m[None, :], K, 0)
-    A = A + jnp.diag(jnp.where(m, jnp.asarray(params.sigma_n, dt) ** 2, 0))
-    A_pad = A + jnp.diag(jnp.where(m, 0, 1).astype(dt))
-    L = jnp.linalg.cholesky(A_pad)
-    eye = jnp.eye(A.shape[0], dtype=dt)
-    A_inv = jax.scipy.linalg.cho_solve((L, True), eye)
-    A_inv = jnp.where(m[:, None] & m[None, :], A_inv, 0)
-    return state._replace(A_inv=A_inv, rowsum=jnp.sum(A, axis=1))
+    D = hyper.sq_dists(state.X)
+    R = jnp.where(state.mask[:, None], state.Y - state.X @ state.W.T, 0)
+    lo, hi = hyper.log_bounds(params, dt)
+    lr = jnp.asarray(params.hyper_lr, dt)
+    z32 = jnp.zeros((), jnp.int32)
+
+    def step(_, carry):
+        sig, A_inv, rowsum, opt_state, n_clamp, n_guard = carry
+        grad = hyper.nlml_grad(D, R, A_inv, sig[0], sig[1])
+        updates, new_opt = opt.update(grad, opt_state, jnp.log(sig))
+        theta = jnp.log(sig) + lr * updates.astype(dt)
+        theta_c = jnp.clip(theta, lo, hi)
+        sig_new = jnp.exp(theta_c)
+        A_new, rowsum_new, _, ok_chol = hyper.inverse_gram(D, state.mask, sig_new[0], sig_new[1])
+        ok = (jnp.all(jnp.isfinite(grad)) & jnp.all(jnp.isfinite(theta_c)) & ok_chol
+              & jnp.all(jnp.isfinite(A_new)))
+        n_clamp = n_clamp + jnp.where(ok, jnp.sum(theta_c != theta), 0).astype(jnp.int32)
+        new = (sig_new, A_new, rowsum_new, new_opt)
+        old = (sig, A_inv, rowsum, opt_state)
+        sig, A_inv, rowsum, opt_state = _common.select_tree(ok, new, old)
+        return sig, A_inv, rowsum, opt_state, n_clamp, n_guard + jnp.where(ok, 0, 1).astype(jnp.int32)
+
+    sig0 = jnp.stack([state.sigma_rbf, state.sigma_n]).astype(dt)
+    # A fresh optimiser state per adaptation: the evidence changes between adaptations, and
+    # Adam moments carried from an earlier, smaller data set (gradients orders of magnitude
+    # larger) froze σ_n at 3 % of the true noise on a stream where a fresh start recovers it.
+    opt_state = opt.init(jnp.log(sig0))
+    n_steps = jnp.asarray(params.hyper_steps, jnp.int32)
+    sig, A_inv, rowsum, _, n_clamp, n_guard = jax.lax.fori_loop(
+        0, n_steps, step, (sig0, state.A_inv, state.rowsum, opt_state, z32, z32))
+    return state._replace(
+        A_inv=A_inv, rowsum=rowsum, sigma_rbf=sig[0], sigma_n=sig[1],
+        n_hyper=state.n_hyper + 1, n_hyper_clamped=state.n_hyper_clamped + n_clamp,
+        n_guard=state.n_guard + n_guard,
+    )
+
+
+_adapt_jit = jax.jit(_adapt, static_argnums=2)
+_DEFAULT_HYPER_OPT = hyper.default_hyper_optimizer()  # one instance: a static jit argument

@@ -23,6 +23,20 @@ class GPParams(NamedTuple):
         updates; -1 = never stops.
       linear_lr: gain γ of the adaptive linear (Jacobian) baseline ``gp.linear``.
       linear_eps: regulariser ε of the normalised linear rule, γ e δxᵀ / (ε + δxᵀδx).
+      hyper_every: FO-GPR learns σ_RBF and σ_n online every this many accepted updates K
+        (``gp.hyper``); 0 = off (default; params' σ's are used as given). While K > 0 the
+        model uses the learned values in its state (``state.sigma_rbf``, ``state.sigma_n``,
+        initialised from this params at ``init``) and ignores later changes of
+        ``params.sigma_rbf`` / ``params.sigma_n``.
+      hyper_steps: optax steps per adaptation; each costs one O(M³) Cholesky of the stored
+        points, so the mean cost per update is ~hyper_steps / K factorisations.
+      hyper_lr: rate of those steps on θ = (log σ_RBF, log σ_n); with the default Adam a step
+        changes each σ by about this fraction (0.05: 5 %).
+      sigma_rbf_min, sigma_rbf_max: bounds on the learned σ_RBF, in δx units (the model's
+        input). Every clip to a bound is counted in ``state.n_hyper_clamped``.
+      sigma_n_min, sigma_n_max: bounds on the learned σ_n, in δp units (the model's output);
+        the minimum keeps A = K + σ_n² I well conditioned (1e-3: the paper's fixed value). Both
+        bounds need min ≤ max.
     """
 
     sigma_rbf: float = 0.6
@@ -32,6 +46,13 @@ class GPParams(NamedTuple):
     learn_until: int = -1
     linear_lr: float = 0.1
     linear_eps: float = 1e-6
+    hyper_every: int = 0
+    hyper_steps: int = 3
+    hyper_lr: float = 0.05
+    sigma_rbf_min: float = 0.05
+    sigma_rbf_max: float = 10.0
+    sigma_n_min: float = 1e-3
+    sigma_n_max: float = 1.0
 
 
 def batch_params(params: GPParams) -> GPParams:
