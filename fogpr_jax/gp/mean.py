@@ -1,4 +1,17 @@
-"""The linear mean m(δx) = W δx, learned online with an optax optimiser (paper §IV-B)."""
+r"""The linear mean m(δx) = W δx, learned online with an optax optimiser (paper §IV-B).
+
+The step is *normalised* (NLMS): the gradient of ½‖δp − W δx‖² is divided by
+:math:`ε_W + ‖δx‖²` with :math:`ε_W` = :data:`MEAN_EPS` = 1 (one unit of the model's input):
+
+.. math::  W \leftarrow W + γ\, \frac{(δp - W δx)\, δx^T}{ε_W + ‖δx‖^2}.
+
+With plain SGD (no normalisation) the rule diverges as soon as :math:`γ‖δx‖^2 > 2`, which a
+135-D histogram feature reaches on its first steps (W grew to 1e165 in 45 steps); normalised,
+the a-posteriori error is :math:`e (1 − γ r)` with :math:`r = ‖δx‖²/(ε_W + ‖δx‖²) \in [0, 1)`,
+so W stays bounded for any input scale whenever :math:`0 < γ < 2`. Small inputs
+(:math:`‖δx‖ \ll 1`) get the plain LMS step with rate γ, so noise-sized feature changes move W
+little.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +21,9 @@ import jax
 import jax.numpy as jnp
 import optax
 
-__all__ = ["default_mean_optimizer", "mean_init", "mean_step", "mean_loss"]
+__all__ = ["MEAN_EPS", "default_mean_optimizer", "mean_init", "mean_step", "mean_loss"]
+
+MEAN_EPS = 1.0  # ε_W of the normalised step, in model-input units (dx / dx_scale)
 
 
 def default_mean_optimizer() -> optax.GradientTransformation:
@@ -27,14 +42,23 @@ def mean_init(optimizer: optax.GradientTransformation, dim_x: int, dim_y: int, d
     return W, optimizer.init(W)
 
 
-def mean_step(optimizer, W, opt_state: Any, dx, dp, lr):
+def mean_step(optimizer, W, opt_state: Any, dx, dp, lr, normalize: bool = True):
     """One optimiser step on ½‖δp − W δx‖²; the update is multiplied by ``lr``.
 
-    Build custom optimisers with learning rate 1 (e.g. ``optax.adam(1.0)``); ``lr`` then plays
-    the role of the rate, which keeps it a runtime (vmappable) number.
-    Returns (W_new, opt_state_new).
+    Args:
+      optimizer: optax rule built with rate 1 (e.g. ``optax.adam(1.0)``); ``lr`` then plays the
+        role of the rate, which keeps it a runtime (vmappable) number.
+      W, opt_state: current weights (p, d) and optimiser state.
+      dx, dp: the pair (d,), (p,).
+      lr: rate γ (stable for 0 < γ < 2 with the default SGD and ``normalize``).
+      normalize: divide the gradient by ``MEAN_EPS + ‖δx‖²`` (NLMS; see the module docstring).
+
+    Returns:
+      (W_new, opt_state_new).
     """
     grad = jax.grad(mean_loss)(W, dx, dp)
+    if normalize:
+        grad = grad / (MEAN_EPS + jnp.dot(dx, dx)).astype(grad.dtype)
     updates, opt_state = optimizer.update(grad, opt_state, W)
     W_new = W + jnp.asarray(lr, W.dtype) * updates.astype(W.dtype)
     return W_new, opt_state

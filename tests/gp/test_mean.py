@@ -1,4 +1,5 @@
-"""The online linear mean: SGD equals the numpy recurrence; mean_lr scales any optax rule."""
+"""The online linear mean: normalised SGD equals the numpy recurrence and cannot diverge;
+mean_lr scales any optax rule."""
 
 import jax
 import numpy as np
@@ -8,7 +9,7 @@ from fogpr_jax import gp
 from fogpr_jax.gp.mean import mean_init, mean_step
 
 
-def test_default_sgd_mean_equals_the_numpy_gradient_recurrence(stream):
+def test_default_mean_equals_the_numpy_normalised_gradient_recurrence(stream):
     model = gp.fogpr(max_capacity=10, dim_x=6, dim_y=6)
     params = gp.GPParams(mean_lr=0.3, capacity=10)
     X, Y = stream(40, step=0.2)
@@ -16,7 +17,7 @@ def test_default_sgd_mean_equals_the_numpy_gradient_recurrence(stream):
         model.init(params))
     W = np.zeros((6, 6))
     for dx, dp in zip(X, Y):
-        W = W + 0.3 * np.outer(dp - W @ dx, dx)  # −lr ∇_W ½‖δp − W δx‖²
+        W = W + 0.3 * np.outer(dp - W @ dx, dx) / (1.0 + dx @ dx)  # NLMS, ε_W = 1
     np.testing.assert_allclose(np.asarray(s.W), W, rtol=1e-11, atol=1e-13)
 
 
@@ -27,8 +28,37 @@ def test_mean_lr_scales_a_custom_optax_rule_built_with_rate_one(rng):
     W, s = W0, st
     for _ in range(5):
         dx, dp = rng.normal(size=3), rng.normal(size=2)
-        W, s = mean_step(optax.adam(1.0), W, s, dx, dp, 0.05)
+        W, s = mean_step(optax.adam(1.0), W, s, dx, dp, 0.05, normalize=False)
         g = -np.outer(dp - np.asarray(W_ref) @ dx, dx)
         upd, st_ref = ref_opt.update(g, st_ref, W_ref)
         W_ref = optax.apply_updates(W_ref, upd)
     np.testing.assert_allclose(np.asarray(W), np.asarray(W_ref), rtol=1e-12)
+
+
+def _run_mean(normalize, X, Y, lr):
+    W, s = mean_init(optax.sgd(1.0), X.shape[1], Y.shape[1], np.float64)
+    norms = []
+    for dx, dp in zip(X, Y):
+        W, s = mean_step(optax.sgd(1.0), W, s, dx, dp, lr, normalize=normalize)
+        norms.append(float(np.max(np.abs(np.asarray(W)))))
+    return np.array(norms)
+
+
+def test_the_plain_sgd_mean_diverges_at_d135_and_the_normalised_one_stays_bounded(rng):
+    # Towel-folding sized inputs: 135-D feature velocities of norm ~10 in model units (the
+    # histogram moves ~0.05 per step against dx_scale 0.005), targets of norm ~1.
+    X = rng.normal(size=(45, 135)) * 10 / np.sqrt(135)
+    H = rng.normal(size=(6, 135)) * 0.1
+    Y = X @ H.T + 0.05 * rng.normal(size=(45, 6))
+    plain = _run_mean(False, X, Y, 0.1)
+    nlms = _run_mean(True, X, Y, 0.1)
+    assert not np.isfinite(plain[-1]) or plain[-1] > 1e3 * plain[0]  # the exponential blow-up
+    # bounded: W never exceeds what fits the data (|H| entries ~0.1-0.4)
+    assert np.all(np.isfinite(nlms)) and nlms.max() < 1.0
+    # and it learns: the a-posteriori error shrinks along the data
+    W, s = mean_init(optax.sgd(1.0), 135, 6, np.float64)
+    e0 = np.linalg.norm(Y - X @ np.asarray(W).T)
+    for _ in range(20):
+        for dx, dp in zip(X, Y):
+            W, s = mean_step(optax.sgd(1.0), W, s, dx, dp, 0.5)
+    assert np.linalg.norm(Y - X @ np.asarray(W).T) < 0.3 * e0
