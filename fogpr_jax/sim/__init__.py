@@ -3,7 +3,7 @@
 Knows nothing of gp/ or features/. Public entry point: :func:`load`.
 """
 
-from fogpr_jax.sim import backends, ik, scenes, synthetic, yumi
+from fogpr_jax.sim import backends, ik, scenes, sensing, synthetic, yumi
 from fogpr_jax.sim.env import (
     Env, EnvParams, EnvState, Obs, load, make, register, registered, sample_params,
 )
@@ -12,5 +12,5 @@ from fogpr_jax.sim.scenes import SCENE_NAMES, SceneConfig, default_config
 __all__ = [
     "Env", "EnvParams", "EnvState", "Obs", "load", "make", "register", "registered", "sample_params",
     "SCENE_NAMES", "SceneConfig", "default_config", "backends", "scenes", "ik", "yumi",
-    "synthetic",
+    "synthetic", "sensing",
 ]

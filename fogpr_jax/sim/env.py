@@ -69,8 +69,10 @@ class EnvParams(NamedTuple):
     """Numeric environment settings (a pytree of scalars; vmap over it for sweeps).
 
     Attributes:
-      noise_std: std of Gaussian noise added to observed points [m].
-      dropout_prob: probability that a point is not observed (mask False).
+      noise_std: std of Gaussian noise added to observed points [m, per coordinate].
+      dropout_prob: long-run fraction of frames a point is not observed (mask False).
+      dropout_burst: mean length of a loss burst [frames]; <= 1: independent frames
+        (:mod:`fogpr_jax.sim.sensing`; the rollout carries the bursts' state).
       young_scale, bend_scale, damping_scale, mass_scale: material scales (1 = scene default).
       goal_magnitude: random part of the scripted goal motion per gripper [m].
       goal_scale: multiplies the scene's mean goal motion ``goal_bias``.
@@ -78,6 +80,7 @@ class EnvParams(NamedTuple):
 
     noise_std: jax.Array
     dropout_prob: jax.Array
+    dropout_burst: jax.Array
     young_scale: jax.Array
     bend_scale: jax.Array
     damping_scale: jax.Array
@@ -158,6 +161,10 @@ class Env:
         return dict(self.info.feature_kwargs)
 
     @property
+    def feature_unit(self) -> float:
+        return self.config.feature_unit
+
+    @property
     def control_dt(self) -> float:
         return self.config.control_dt
 
@@ -182,7 +189,8 @@ class Env:
         c = self.config
         f = lambda x: jnp.asarray(x, self.dtype)  # noqa: E731
         return EnvParams(
-            noise_std=f(c.noise_std), dropout_prob=f(c.dropout_prob), young_scale=f(1.0),
+            noise_std=f(c.noise_std), dropout_prob=f(c.dropout_prob),
+            dropout_burst=f(c.dropout_burst), young_scale=f(1.0),
             bend_scale=f(1.0), damping_scale=f(1.0), mass_scale=f(1.0),
             goal_magnitude=f(c.goal_magnitude), goal_scale=f(1.0),
         )
@@ -317,16 +325,21 @@ class Env:
         )
         return s._replace(goal_points=self.points(s)[jnp.asarray(self.feedback_idx)])
 
-    def observe(self, state: EnvState, params: EnvParams, key: jax.Array) -> Obs:
+    def observe(self, state: EnvState, params: EnvParams, key: jax.Array, lost=None) -> Obs:
         """Observed point cloud with sensing noise and dropout (the paper's tracking failures).
 
-        points = x + noise_std·ε, ε ~ N(0, I); mask_i ~ Bernoulli(1 − dropout_prob). Masked-out
+        points = x + noise_std·ε, ε ~ N(0, I); mask_i ~ Bernoulli(1 − dropout_prob), or
+        ``~lost`` when a (n_points,) ``lost`` mask is given (bursty dropout:
+        :func:`fogpr_jax.sim.sensing.dropout_step` advances it; the rollout does). Masked-out
         points keep their (noisy) values: consumers must use the mask.
         """
         k_n, k_d = jax.random.split(key)
         x = self.points(state)
         x = x + params.noise_std * jax.random.normal(k_n, x.shape, x.dtype)
-        mask = jax.random.uniform(k_d, (self.n_points,), x.dtype) >= params.dropout_prob
+        if lost is None:
+            mask = jax.random.uniform(k_d, (self.n_points,), x.dtype) >= params.dropout_prob
+        else:
+            mask = ~jnp.asarray(lost, bool).reshape(self.n_points)
         fb = jnp.asarray(self.feedback_idx)
         return Obs(points=x, mask=mask, feedback=x[fb], feedback_mask=mask[fb])
 

@@ -64,7 +64,12 @@ class SceneConfig:
       max_step: max gripper displacement per control step [m].
       goal_steps / goal_settle: control steps of the scripted goal motion / of holding still.
       goal_bias: mean scripted gripper displacement per gripper, ((3,), (3,)) [m].
-      goal_magnitude, noise_std, dropout_prob: defaults of the matching EnvParams entries.
+      goal_magnitude, noise_std, dropout_prob, dropout_burst: defaults of the matching
+        EnvParams entries (m, fraction of frames, frames).
+      feature_unit: how much the scene's feature moves per metre of gripper motion relative to
+        a metric feature (1 for centroids, positions, distances; the towel's histogram moves
+        ~10x as much: median 0.05 per 6 mm step). The rollout multiplies the controller's
+        ``dx_scale`` by it, so one controller setting serves every scene.
       friction: flex sliding friction (towel on the table).
       settle_time: seconds of physics (grippers still) that give the reset state.
       drag: air drag per unit mass [1/s]: each flex vertex of mass m_i feels f = -drag·m_i·v
@@ -100,6 +105,8 @@ class SceneConfig:
     goal_magnitude: float = 0.05
     noise_std: float = 0.0
     dropout_prob: float = 0.0
+    dropout_burst: float = 1.0
+    feature_unit: float = 1.0
     friction: float = 0.5
     settle_time: float = 1.0
     feature: str = ""
@@ -170,7 +177,7 @@ _DEFAULTS = {
         name="towel_folding", kind="shell", count=(9, 9), spacing=0.04, pos=(0.0, 0.0, 0.006),
         mass=0.05, young=5e4, poisson=0.3, thickness=1e-3, damping=1e-3, radius=0.005,
         grasp="near_corners", n_feedback=0, feature="towel_folding",
-        goal_bias=((0.12, 0.0, 0.08), (0.12, 0.0, 0.08)),
+        goal_bias=((0.12, 0.0, 0.08), (0.12, 0.0, 0.08)), feature_unit=10.0,
     ),
 }
 

@@ -35,8 +35,10 @@ class SyntheticParams(NamedTuple):
     """Numeric scene settings (vmappable).
 
     Attributes:
-      noise_std: std of Gaussian noise on observed points (metres).
-      dropout_prob: probability that a point is lost in an observation.
+      noise_std: std of Gaussian noise on observed points (metres, per coordinate).
+      dropout_prob: long-run fraction of frames a point is lost.
+      dropout_burst: mean length of a loss burst (frames; <= 1: independent frames, see
+        :mod:`fogpr_jax.sim.sensing`).
       goal_scale: std of the random gripper displacement that defines a reachable goal (metres).
       rope_length: rest length L of the rope (metres).
       sag_gain: s, how much the rope sags per unit of slack.
@@ -45,6 +47,7 @@ class SyntheticParams(NamedTuple):
 
     noise_std: float = 0.0
     dropout_prob: float = 0.0
+    dropout_burst: float = 1.0
     goal_scale: float = 0.05
     rope_length: float = 0.5
     sag_gain: float = 0.8
@@ -113,12 +116,16 @@ class SyntheticEnv(NamedTuple):
         g = jnp.where(bad, state.grippers, g)
         return state._replace(grippers=g, t=state.t + 1, failed=bad)
 
-    def observe(self, state: SyntheticState, params: SyntheticParams, key) -> Obs:
-        """Points with Gaussian noise and random dropout (lost points are masked, not NaN)."""
+    def observe(self, state: SyntheticState, params: SyntheticParams, key, lost=None) -> Obs:
+        """Points with Gaussian noise and random dropout (lost points are masked, not NaN);
+        ``lost`` (n_points,) replaces the independent dropout draw (bursty dropout)."""
         k_noise, k_drop = jax.random.split(key)
         pts = rope_points(state.grippers, params, self.n_points)
         pts = pts + params.noise_std * jax.random.normal(k_noise, pts.shape, pts.dtype)
-        mask = jax.random.uniform(k_drop, (self.n_points,)) >= params.dropout_prob
+        if lost is None:
+            mask = jax.random.uniform(k_drop, (self.n_points,)) >= params.dropout_prob
+        else:
+            mask = ~jnp.asarray(lost, bool).reshape(self.n_points)
         mask = mask & jnp.all(jnp.isfinite(pts), axis=-1)
         idx = jnp.asarray(self.feedback_idx)
         return Obs(pts, mask, pts[idx], mask[idx])
