@@ -26,6 +26,13 @@ from fogpr_jax.features.specs import (
     register_spec,
     spec_names,
 )
+from fogpr_jax.features.tracker import (
+    TrackerParams,
+    TrackerState,
+    steady_state_std,
+    tracker_init,
+    tracker_step,
+)
 
 __all__ = [
     "Neighbourhood", "centroid", "covariance_at", "eigh3", "neighbourhood_covariance", "normals",
@@ -33,4 +40,5 @@ __all__ = [
     "centroid_normal", "darboux_angles", "extended_fpfh", "histogram",
     "Centroid", "ExtendedFPFH", "FeatureSpec", "PairDistance", "Positions", "SurfaceVariation",
     "compute", "make_spec", "register_spec", "spec_names",
+    "TrackerParams", "TrackerState", "steady_state_std", "tracker_init", "tracker_step",
 ]

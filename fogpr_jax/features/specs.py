@@ -59,16 +59,41 @@ def _as_nb(nb) -> Neighbourhood:
     raise TypeError(f"neighbourhood must be a Neighbourhood or a dict of its fields, got {nb!r}")
 
 
+def _enough(points, mask, min_fraction: float):
+    """At least ``min_fraction`` of the N points valid (tracked and finite)."""
+    _, v = _geo.valid_points(points, mask)
+    need = max(1, int(-(-min_fraction * points.shape[0] // 1)))  # ceil, at least one point
+    return jnp.sum(v) >= need
+
+
+def _fraction(value, what: str) -> float:
+    value = float(value)
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"{what} must be a fraction in [0, 1], got {value}")
+    return value
+
+
 @dataclasses.dataclass(frozen=True)
 class Centroid:
-    """Centroid of the valid points (3-D)."""
+    """Centroid of the valid points (3-D); valid only with at least ``min_fraction`` of them.
+
+    The default 1.0 needs every point: a centroid over whichever points are visible moves by
+    centimetres when one of five points spread over 0.4 m is lost, and a controller would chase
+    that. The tracker (:mod:`fogpr_jax.features.tracker`) holds briefly lost points instead.
+    """
+
+    min_fraction: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "min_fraction", _fraction(self.min_fraction, "Centroid.min_fraction"))
 
     @property
     def dim(self) -> int:
         return 3
 
     def __call__(self, points, mask):
-        return _geo.centroid(points, mask)
+        c, ok = _geo.centroid(points, mask)
+        return c, ok & _enough(points, mask, self.min_fraction)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,14 +157,17 @@ class SurfaceVariation:
 
 @dataclasses.dataclass(frozen=True)
 class ExtendedFPFH:
-    """Extended FPFH histogram, 3 × ``bins``-D (soft or hard bins)."""
+    """Extended FPFH histogram, 3 × ``bins``-D (soft or hard bins); valid only with at least
+    ``min_fraction`` of the points (a histogram of a partial cloud is biased)."""
 
     bins: int = 45
     soft: bool = True
     neighbourhood: Neighbourhood = Neighbourhood()
     viewpoint: tuple = (0.0, 0.0, 10.0)
+    min_fraction: float = 0.9
 
     def __post_init__(self):
+        object.__setattr__(self, "min_fraction", _fraction(self.min_fraction, "ExtendedFPFH.min_fraction"))
         object.__setattr__(self, "bins", int(self.bins))
         object.__setattr__(self, "soft", bool(self.soft))
         object.__setattr__(self, "neighbourhood", _as_nb(self.neighbourhood))
@@ -155,7 +183,8 @@ class ExtendedFPFH:
         return 3 * self.bins
 
     def __call__(self, points, mask):
-        return _fpfh.extended_fpfh(points, mask, self.bins, self.soft, self.neighbourhood, self.viewpoint)
+        h, ok = _fpfh.extended_fpfh(points, mask, self.bins, self.soft, self.neighbourhood, self.viewpoint)
+        return h, ok & _enough(points, mask, self.min_fraction)
 
 
 _TERMS = (Centroid, Positions, PairDistance, SurfaceVariation, ExtendedFPFH)
@@ -216,12 +245,12 @@ def compute(spec: FeatureSpec, points, mask):
 # Registry
 
 
-def _rolled_towel(pair=(0, -1)):
-    return FeatureSpec("rolled_towel", (Centroid(), PairDistance(pair)))
+def _rolled_towel(pair=(0, -1), min_fraction=1.0):
+    return FeatureSpec("rolled_towel", (Centroid(min_fraction), PairDistance(pair)))
 
 
-def _plastic_sheet(point=0, neighbourhood=Neighbourhood("knn", k=10)):
-    return FeatureSpec("plastic_sheet", (Centroid(), SurfaceVariation(point, neighbourhood)))
+def _plastic_sheet(point=0, neighbourhood=Neighbourhood("knn", k=10), min_fraction=1.0):
+    return FeatureSpec("plastic_sheet", (Centroid(min_fraction), SurfaceVariation(point, neighbourhood)))
 
 
 def _peg_in_hole(points=(0, -1)):
@@ -231,8 +260,8 @@ def _peg_in_hole(points=(0, -1)):
 
 
 def _towel_folding(bins=45, soft=True, neighbourhood=Neighbourhood("adaptive", radius=5.0),
-                   viewpoint=(0.0, 0.0, 10.0)):
-    return FeatureSpec("towel_folding", (ExtendedFPFH(bins, soft, neighbourhood, viewpoint),))
+                   viewpoint=(0.0, 0.0, 10.0), min_fraction=0.9):
+    return FeatureSpec("towel_folding", (ExtendedFPFH(bins, soft, neighbourhood, viewpoint, min_fraction),))
 
 
 _REGISTRY: dict[str, Callable[..., FeatureSpec]] = {

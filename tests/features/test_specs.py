@@ -16,10 +16,11 @@ def specs():
     # knn for the towel keeps the numpy reference simple; the default (adaptive) is covered in
     # test_fpfh and below for jit/vmap agreement.
     return {
-        "rolled_towel": F.make_spec("rolled_towel", pair=(0, -1)),
-        "plastic_sheet": F.make_spec("plastic_sheet", point=4),
+        # min_fraction 0: these check the arithmetic under masks (validity rules: test_tracker.py)
+        "rolled_towel": F.make_spec("rolled_towel", pair=(0, -1), min_fraction=0.0),
+        "plastic_sheet": F.make_spec("plastic_sheet", point=4, min_fraction=0.0),
         "peg_in_hole": F.make_spec("peg_in_hole", points=(2, 7)),
-        "towel_folding": F.make_spec("towel_folding"),
+        "towel_folding": F.make_spec("towel_folding", min_fraction=0.0),
     }
 
 

@@ -1,0 +1,168 @@
+r"""The feedback-point tracker: a constant-velocity Kalman filter per point (paper's tracking step).
+
+Sits between the sensor (``env.observe``: noisy points and a visibility mask) and the features.
+Each point carries position :math:`p`, velocity :math:`v` (per control step) and one 2×2
+covariance :math:`P` shared by its x, y, z (the noise is isotropic, so the three axes have the
+same gain). Per frame, with :math:`F = [[1, 1], [0, 1]]` and the discrete white-acceleration
+process noise :math:`Q = q^2 [[1/4, 1/2], [1/2, 1]]` (:math:`q` = ``accel_std``):
+
+.. math::
+
+    \text{predict: } (p, v) \leftarrow (p + v, v),\; P \leftarrow F P F^T + Q; \qquad
+    \text{update (seen): } K = P_{:,0} / (P_{00} + r^2),\;
+    (p, v) \mathrel{+}= K\,(z - p),\; P \leftarrow (I - K e_0^T) P
+
+with :math:`r` = ``meas_std`` (the sensor's noise, metres per coordinate). A lost point is
+predicted (held at constant velocity) and its ``age`` (frames since its last measurement)
+grows; it is *fresh* while ``age <= max_age``. A lost point's position is predicted with
+``lost_velocity`` times its velocity (0 holds it; see :class:`TrackerParams`). Points never seen yet are not fresh. Features
+take the estimates and the fresh mask, so a stale estimate or too few points give
+``valid = False`` (see ``min_fraction`` of the feature terms), never a biased number.
+
+Steady state: for a still point the position error std is :math:`r\sqrt{K_0}` (the filtered
+variance :math:`P_{00}` solves the Riccati equation; ``tests/features/test_tracker.py`` checks it
+against the analytic solution); a point moving at constant velocity is tracked without lag.
+Everything is pure and jittable, vmaps over points (inside) and over worlds (outside); the
+state belongs in the rollout's scan carry.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["TrackerParams", "TrackerState", "tracker_init", "tracker_step", "steady_state_std"]
+
+
+class TrackerParams(NamedTuple):
+    """Numeric tracker settings (vmappable).
+
+    Attributes:
+      enabled: 1 runs the filter; 0 passes the observation through (estimates = observed
+        points, fresh = seen this frame).
+      meas_std: measurement noise r of a point [m per coordinate].
+      accel_std: process noise q: std of the change of a point's velocity per frame [m/frame²].
+      init_vel_std: prior std of a newly seen point's velocity [m/frame].
+      max_age: frames a lost point's prediction stays fresh.
+      lost_velocity: fraction of its own velocity estimate a lost point's prediction uses (1:
+        constant velocity; 0: none).
+      neighbour_motion: fraction of its seen neighbours' motion this frame a lost point
+        follows (inverse-square-distance weights over the points seen in this frame and the
+        last). A deformable object moves coherently: a lost point moves about as the points
+        next to it do, which many noisy measurements estimate far better than the point's own
+        extrapolated velocity (that drifts by millimetres within a few frames under 1 mm noise).
+    """
+
+    enabled: float = 1.0
+    meas_std: float = 1e-3
+    accel_std: float = 5e-3
+    init_vel_std: float = 1e-2
+    max_age: float = 10.0
+    lost_velocity: float = 0.0
+    neighbour_motion: float = 1.0
+
+
+class TrackerState(NamedTuple):
+    """Per-point filter state for N points.
+
+    Attributes:
+      pos: (N, 3) position estimates.  vel: (N, 3) velocity estimates (per frame).
+      P: (N, 2, 2) covariance of (position, velocity) per axis.
+      age: (N,) int32 frames since the last measurement.  seen: (N,) bool, ever measured.
+    """
+
+    pos: jax.Array
+    vel: jax.Array
+    P: jax.Array
+    age: jax.Array
+    seen: jax.Array
+
+
+def tracker_init(n_points: int, dtype=jnp.float64) -> TrackerState:
+    """An empty tracker for ``n_points`` points (nothing seen yet)."""
+    return TrackerState(
+        pos=jnp.zeros((n_points, 3), dtype),
+        vel=jnp.zeros((n_points, 3), dtype),
+        P=jnp.zeros((n_points, 2, 2), dtype),
+        age=jnp.zeros((n_points,), jnp.int32),
+        seen=jnp.zeros((n_points,), bool),
+    )
+
+
+def _predict(pos, vel, P, q):
+    F = jnp.array([[1.0, 1.0], [0.0, 1.0]], P.dtype)
+    Q = q**2 * jnp.array([[0.25, 0.5], [0.5, 1.0]], P.dtype)
+    return pos + vel, vel, F @ P @ F.T + Q
+
+
+def _one(pos, vel, P, age, seen, z, m, p: TrackerParams):
+    r2 = jnp.asarray(p.meas_std, P.dtype) ** 2
+    pos_p, vel_p, P_p = _predict(pos, vel, P, jnp.asarray(p.accel_std, P.dtype))
+    S = P_p[0, 0] + r2
+    K = P_p[:, 0] / S
+    innov = z - pos_p
+    pos_u = pos_p + K[0] * innov
+    vel_u = vel_p + K[1] * innov
+    P_u = P_p - jnp.outer(K, P_p[0, :])
+    P_u = 0.5 * (P_u + P_u.T)
+    # first sighting: position = measurement, velocity unknown
+    P_0 = jnp.diag(jnp.stack([r2, jnp.asarray(p.init_vel_std, P.dtype) ** 2]))
+    upd = m & seen
+    first = m & ~seen
+    pos_lost = pos + jnp.asarray(p.lost_velocity, P.dtype) * vel  # neighbours: tracker_step
+    pos_n = jnp.where(upd, pos_u, jnp.where(first, z, jnp.where(seen, pos_lost, pos)))
+    vel_n = jnp.where(upd, vel_u, jnp.where(first, 0.0, jnp.where(seen, vel_p, vel)))
+    P_n = jnp.where(upd, P_u, jnp.where(first, P_0, jnp.where(seen, P_p, P)))
+    age_n = jnp.where(m, 0, age + 1)
+    return pos_n, vel_n, P_n, age_n, seen | m
+
+
+def tracker_step(state: TrackerState, params: TrackerParams, points, mask):
+    """Fuse one observation.
+
+    Args:
+      state: :class:`TrackerState` for N points.
+      params: :class:`TrackerParams`.
+      points: (N, 3) observed positions (values of lost points are ignored; NaN allowed there).
+      mask: (N,) bool, True where the point was observed this frame.
+
+    Returns:
+      ``(state, estimate (N, 3), fresh (N,) bool)``: fresh = seen and ``age <= max_age``.
+      With ``params.enabled == 0``: estimate = ``points``, fresh = ``mask`` (state still runs).
+    """
+    points = jnp.asarray(points, state.pos.dtype)
+    mask = jnp.asarray(mask, bool) & jnp.all(jnp.isfinite(points), axis=-1)
+    z = jnp.where(mask[:, None], points, 0.0)
+    pos, vel, P, age, seen = jax.vmap(_one, in_axes=(0, 0, 0, 0, 0, 0, 0, None))(
+        state.pos, state.vel, state.P, state.age, state.seen, z, mask, params)
+    # Lost points follow their seen neighbours' motion this frame (inverse-square weights).
+    moved = mask & state.seen  # measured now and before: their displacement is known
+    disp = jnp.where(moved[:, None], pos - state.pos, 0.0)
+    d2 = jnp.sum((state.pos[:, None, :] - state.pos[None, :, :]) ** 2, axis=-1)
+    scale2 = jnp.mean(jnp.where(state.seen, jnp.sum((state.pos - jnp.mean(state.pos, 0)) ** 2, -1), 0.0)) + 1e-12
+    w = jnp.where(moved[None, :], 1.0 / (d2 + 1e-4 * scale2), 0.0)
+    nbr = (w @ disp) / jnp.maximum(jnp.sum(w, axis=1, keepdims=True), 1e-30)
+    follow = state.seen & ~mask & jnp.any(moved)
+    pos = jnp.where(follow[:, None], pos + jnp.asarray(params.neighbour_motion, pos.dtype) * nbr, pos)
+    new = TrackerState(pos, vel, P, age.astype(jnp.int32), seen)
+    fresh = seen & (age <= jnp.asarray(params.max_age))
+    on = jnp.asarray(params.enabled) > 0.5
+    est = jnp.where(on, pos, jnp.where(mask[:, None], points, 0.0))
+    return new, est, jnp.where(on, fresh, mask)
+
+
+def steady_state_std(meas_std: float, accel_std: float, iters: int = 2000) -> float:
+    """Steady-state position std of the filter on a continuously seen point (Riccati fixed point,
+    iterated in float64 numpy: the analytic reference the tests compare against)."""
+    import numpy as np
+
+    F = np.array([[1.0, 1.0], [0.0, 1.0]])
+    Q = accel_std**2 * np.array([[0.25, 0.5], [0.5, 1.0]])
+    P = np.diag([meas_std**2, 1.0])
+    for _ in range(iters):
+        Pp = F @ P @ F.T + Q
+        K = Pp[:, 0] / (Pp[0, 0] + meas_std**2)
+        P = Pp - np.outer(K, Pp[0, :])
+    return float(np.sqrt(P[0, 0]))

@@ -1,0 +1,115 @@
+"""The feedback-point tracker (constant-velocity Kalman filter) and the features' validity rules."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fogpr_jax import features as F
+from fogpr_jax.features.tracker import TrackerParams, steady_state_std, tracker_init, tracker_step
+
+
+def _run(params, pts, masks):
+    def f(s, zm):
+        s, est, fresh = tracker_step(s, params, *zm)
+        return s, (est, fresh, s.age)
+
+    return jax.jit(lambda s, a, b: jax.lax.scan(f, s, (a, b)))(tracker_init(pts.shape[1]), pts, masks)
+
+
+def test_tracker_error_on_a_noisy_random_acceleration_trajectory_matches_the_riccati_solution():
+    # Truth follows the filter's own model (white acceleration q), observed with noise r.
+    rng = np.random.default_rng(0)
+    T, N, r, q = 3000, 20, 1e-3, 2e-4
+    acc = q * rng.normal(size=(T, N, 3))
+    vel = np.cumsum(acc, axis=0)
+    pos = np.cumsum(vel, axis=0) - 0.5 * acc  # the discrete model's position increment v + a/2
+    z = pos + r * rng.normal(size=pos.shape)
+    params = TrackerParams(meas_std=r, accel_std=q)
+    _, (est, fresh, _) = _run(params, jnp.asarray(z), jnp.ones((T, N), bool))
+    err = np.asarray(est)[500:] - pos[500:]
+    rmse = np.sqrt(np.mean(err**2))
+    expected = steady_state_std(r, q)
+    assert expected < 0.75 * r  # the filter does reduce the noise here
+    assert abs(rmse - expected) < 0.05 * expected
+    assert bool(np.asarray(fresh).all())
+
+
+def test_a_lost_point_is_predicted_at_constant_velocity_and_goes_stale_after_max_age():
+    T, N = 40, 3
+    v = np.array([1e-3, -2e-3, 5e-4])
+    truth = np.arange(T)[:, None, None] * v[None, None, :] + np.zeros((1, N, 3))
+    masks = np.ones((T, N), bool)
+    masks[25:, 1] = False  # point 1 lost from frame 25 on
+    params = TrackerParams(meas_std=1e-4, accel_std=1e-5, max_age=8, lost_velocity=1.0, neighbour_motion=0.0)
+    _, (est, fresh, age) = _run(params, jnp.asarray(truth), jnp.asarray(masks))
+    est, fresh, age = map(np.asarray, (est, fresh, age))
+    # while lost, the prediction keeps following the straight line (the velocity was learned)
+    np.testing.assert_allclose(est[25:34, 1], truth[25:34, 1], atol=2e-5)
+    np.testing.assert_array_equal(age[25:, 1], np.arange(1, T - 25 + 1))
+    assert fresh[25 + 7, 1] and not fresh[25 + 8, 1]  # age 8 is the last fresh frame
+    assert fresh[:, [0, 2]].all()
+    # lost_velocity 0 holds the last estimate instead
+    _, (est_h, _, _) = _run(params._replace(lost_velocity=0.0), jnp.asarray(truth), jnp.asarray(masks))
+    np.testing.assert_allclose(np.asarray(est_h)[25:, 1], np.asarray(est_h)[24, 1] + 0 * truth[25:, 1], atol=1e-15)
+
+
+def test_never_seen_points_are_not_fresh_and_the_disabled_tracker_passes_through():
+    z = jnp.ones((2, 3))
+    s = tracker_init(2)
+    s, est, fresh = tracker_step(s, TrackerParams(), z, jnp.array([True, False]))
+    assert bool(fresh[0]) and not bool(fresh[1])
+    np.testing.assert_array_equal(est[0], z[0])
+    _, est_off, fresh_off = tracker_step(s, TrackerParams(enabled=0.0), 2 * z, jnp.array([False, True]))
+    np.testing.assert_array_equal(fresh_off, [False, True])
+    np.testing.assert_array_equal(est_off[1], 2 * z[1])
+
+
+def test_the_tracker_vmaps_over_worlds():
+    rng = np.random.default_rng(1)
+    z = jnp.asarray(rng.normal(size=(4, 5, 3)))
+    m = jnp.asarray(rng.uniform(size=(4, 5)) > 0.3)
+    s0 = jax.vmap(lambda _: tracker_init(5))(jnp.arange(4))
+    s1, est, fresh = jax.vmap(lambda s, a, b: tracker_step(s, TrackerParams(), a, b))(s0, z, m)
+    for i in range(4):
+        _, e, f = tracker_step(tracker_init(5), TrackerParams(), z[i], m[i])
+        np.testing.assert_allclose(est[i], e, atol=1e-15)
+        np.testing.assert_array_equal(fresh[i], f)
+
+
+def test_the_rolled_towel_centroid_under_dropout_is_invalid_rather_than_biased():
+    # Five feedback points spread over 0.4 m: losing one moves a visible-points centroid by cm.
+    pts = jnp.asarray(np.stack([np.linspace(-0.2, 0.2, 5), np.zeros(5), 0.3 + 0.05 * np.linspace(-1, 1, 5) ** 2], 1))
+    mask = jnp.array([True, False, True, True, True])  # an interior point (not the pair's)
+    biased = F.make_spec("rolled_towel", min_fraction=0.0)
+    x_b, ok_b = F.compute(biased, pts, mask)
+    x_true, _ = F.compute(biased, pts, jnp.ones(5, bool))
+    assert bool(ok_b) and float(jnp.linalg.norm(x_b[:3] - x_true[:3])) > 0.02  # 2.5 cm
+    x, ok = F.compute(F.make_spec("rolled_towel"), pts, mask)  # default: every point needed
+    assert not bool(ok)
+    # with the tracker holding the lost point the feature is valid and unbiased
+    s = tracker_init(5)
+    s, _, _ = tracker_step(s, TrackerParams(), pts, jnp.ones(5, bool))
+    s, est, fresh = tracker_step(s, TrackerParams(), pts, mask)
+    x_t, ok_t = F.compute(F.make_spec("rolled_towel"), est, fresh)
+    assert bool(ok_t) and float(jnp.linalg.norm(x_t - x_true)) < 1e-9
+
+
+def test_a_lost_point_follows_its_neighbours_motion_under_noise():
+    # A strap of 5 points turning and lifting: each point moves differently (affine along it).
+    rng = np.random.default_rng(2)
+    T, N, r = 60, 5, 1e-3
+    u = np.linspace(-1, 1, N)
+    t = np.arange(T)[:, None]
+    truth = np.stack([0.2 * u + 0 * t, 0.002 * t * u, 0.3 + 0.001 * t * (1 + u)], -1)
+    z = truth + r * rng.normal(size=truth.shape)
+    masks = np.ones((T, N), bool)
+    masks[30:45, 2] = False  # the middle point is lost for 15 frames
+    errs = {}
+    for name, kw in {"neighbours": {}, "hold": dict(neighbour_motion=0.0),
+                     "own_velocity": dict(neighbour_motion=0.0, lost_velocity=1.0)}.items():
+        _, (est, fresh, _) = _run(TrackerParams(meas_std=r, max_age=20, **kw), jnp.asarray(z), jnp.asarray(masks))
+        errs[name] = np.linalg.norm(np.asarray(est)[44, 2] - truth[44, 2])
+    # holding lags by the 15 frames of motion (~1.6 cm), extrapolating its own noisy velocity is
+    # worse (~5 cm); following the neighbours leaves the random walk of their noisy motion (~4 mm)
+    assert errs["hold"] > 0.01
+    assert errs["neighbours"] < 6e-3 and errs["neighbours"] < 0.35 * errs["hold"], errs
