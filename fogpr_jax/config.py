@@ -174,6 +174,7 @@ TOP_LEVEL: dict[str, Field] = {
     "task": Field(str, "synthetic", doc="the scene/task to run (see fogpr_jax.config.TASKS)"),
     "backend": Field(str, "c", choices=("c", "warp", "mjx"),
                      doc="simulation backend (fogpr_jax.sim.load: MuJoCo C threads or Warp)"),
+    "robot": Field(bool, False, doc="drive the grippers through the YuMi's IK (MuJoCo scenes)"),
     "steps": Field(int, 200, lo=1, doc="control steps per rollout"),
     "seeds": Field(list, 4, doc="number of seeds n (seeds 0..n-1) or a list of ints", axis=False),
     "chunk_size": Field(int, 256, lo=1, doc="rollouts per compiled call (fits memory)", axis=False),
@@ -212,12 +213,15 @@ register_section(Section("model", "gp", {
     "replacement": Field(str, "stable", choices="fogpr_jax.gp:REPLACEMENTS",
                          doc="how FO-GPR replaces a forgotten entry in A_inv"),
     "dtype": Field(str, "float64", choices=("float64", "float32")),
+    "normalized": Field(bool, False, doc="linear baseline: normalised (NLMS) gain "
+                                         "linear_lr/(linear_eps + |dx|^2)"),
 }, params_class="fogpr_jax.gp:GPParams"))
 register_section(Section("controller", "ctrl", {
     "sample": Field(bool, True, doc="sample the command (exploration) or use the predictive mean"),
     "mirror": Field(bool, False, doc="also learn each move's mirror (-dx, -dp): removes the "
                                      "null-space drift where features < gripper coordinates"),
 }, params_class="fogpr_jax.control:ControlParams"))
+register_section(Section("tracker", "tracker", {}, params_class="fogpr_jax.features:TrackerParams"))
 register_section(Section("env", "env", {
     "overrides": Field(dict, {}, doc="scene overrides (grid size, ...) passed to the scene builder",
                        axis=False),
@@ -262,9 +266,13 @@ for _k in ("model.sigma_rbf", "model.sigma_n", "model.signal_std", "controller.e
            "controller.max_speed"):
     register_constraint(_k, positive)
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",
-           "env.noise_std", "model.mean_lr", "model.linear_lr", "model.linear_eps"):
+           "controller.max_query", "controller.min_learn_step", "controller.demo_steps",
+           "controller.demo_scale", "env.noise_std", "env.dropout_burst", "model.mean_lr",
+           "model.linear_lr", "model.linear_eps", "tracker.max_age"):
     register_constraint(_k, nonnegative)
 register_constraint("env.dropout_prob", probability)
+for _k in ("tracker.meas_std", "tracker.accel_std", "tracker.init_vel_std"):
+    register_constraint(_k, positive)
 register_constraint("model.learn_until", lambda v, _s: None if v >= -1 else
                     f"must be >= -1 (-1: never stop learning), got {v}")
 register_constraint("model.capacity", positive)

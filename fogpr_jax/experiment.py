@@ -16,7 +16,10 @@ import jax.numpy as jnp
 from fogpr_jax import gp, rollout, sim
 from fogpr_jax.sweep import Task
 
-__all__ = ["DEFAULT_TOL", "build_env", "build_model", "build_rollout", "build_fn"]
+__all__ = ["DEFAULT_TOL", "build_env", "build_model", "build_rollout", "build_fn", "apply_numeric"]
+
+# Config section -> field of rollout.RolloutParams holding its numeric keys.
+_SECTION_FIELDS = {"model": "gp", "controller": "ctrl", "tracker": "tracker", "env": "env"}
 
 # Success tolerance on ||x - x_goal|| by feature kind, when the config leaves metrics.tol unset:
 # 5 mm for metric features (centroid, distances, point positions); the 135-bin histogram sums
@@ -31,7 +34,8 @@ def build_env(structural: Mapping[str, Any]):
     task = structural["task"]
     if task == "synthetic":
         return sim.load(task, **overrides)
-    return sim.load(task, backend=structural.get("backend", "c"), **overrides)
+    return sim.load(task, backend=structural.get("backend", "c"), robot=bool(structural.get("robot", False)),
+                    **overrides)
 
 
 def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
@@ -46,7 +50,7 @@ def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
         "fogpr": fo,
         "offline_gpr": fo,
         "standard_gpr": {"max_points": cap},
-        "linear": {},
+        "linear": {"normalized": bool(m.get("normalized", False))},
     }.get(kind)
     if static is None:
         raise ValueError(f"model.kind: unknown model {kind!r}; choose one of {sorted(gp.KINDS)}")
@@ -54,7 +58,7 @@ def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
 
 
 def build_rollout(structural: Mapping[str, Any]):
-    """``(env, model, Rollout)`` for one structural combo."""
+    """``(env, model, Rollout)`` for one structural combo (``robot: true``: the YuMi in the loop)."""
     from fogpr_jax import features
 
     env = build_env(structural)
@@ -97,3 +101,19 @@ def build_fn(structural: Mapping[str, Any]) -> Task:
         return out
 
     return Task(default_params=ro.default_params(), run=run)
+
+
+def apply_numeric(cfg: Mapping[str, Any], params):
+    """Write a (non-sweep) config's numeric section keys into a task's ``RolloutParams``.
+
+    ``cfg`` is a nested config (``config.load_config``); keys that are not fields of the
+    section's params (structural keys such as ``model.kind``) are left out. Returns new params.
+    """
+    for sec, field in _SECTION_FIELDS.items():
+        sub = getattr(params, field, None)
+        if sub is None:
+            continue
+        vals = {k: v for k, v in (cfg.get(sec) or {}).items() if k in sub._fields}
+        cast = {k: jnp.asarray(v, jnp.asarray(getattr(sub, k)).dtype) for k, v in vals.items()}
+        params = params._replace(**{field: sub._replace(**cast)})
+    return params

@@ -2,10 +2,19 @@ r"""The rollout engine: one ``lax.scan`` joining scene, features and controller.
 
 Each control step::
 
-    obs  = env.observe(state)                 # feedback points (noise, dropout)
-    x    = C(obs.feedback)                    # features (float64 from here on)
-    ctrl, dp = controller.step(ctrl, x, x_goal)   # learn from the last move, then act
+    lost = sensing.dropout_step(lost, ...)    # which points the sensor loses (bursts)
+    obs  = env.observe(state, lost=lost)      # feedback points (noise, dropout)
+    trk, est, fresh = tracker_step(trk, obs)  # Kalman filter per point: hold/predict lost ones
+    x    = C(est, fresh)                      # features (float64 from here on); valid=False if
+                                              # a point is stale or too few are fresh
+    ctrl, dp = controller.step(ctrl, x, x_goal, dp_demo)   # learn from the last move, then act
     state = env.step(state, dp)               # grippers move (through the robot's IK), physics
+
+During the first ``ctrl.demo_steps`` steps the command is a scripted demonstration (the scene's
+scripted goal motion with an independent key, scaled by ``ctrl.demo_scale``: a move toward a fold
+of the same kind as the goal's, not toward the goal itself), as the paper moved the robot by hand
+at the start; the controller learns from those moves. Scenes without a scripted motion (the
+synthetic rope) ignore it.
 
 The whole episode is one jitted function of ``(params, key)``; ``jax.vmap`` over both runs many
 worlds, seeds and parameter settings in one compiled program (see :func:`batched`). A seed fully
@@ -20,17 +29,20 @@ import jax
 import jax.numpy as jnp
 
 from fogpr_jax import features as features_lib
-from fogpr_jax.control.servo import ControlParams, ServoParams, servo
+from fogpr_jax.control.servo import COUNTERS, ControlParams, ServoParams, servo
+from fogpr_jax.features.tracker import TrackerParams, tracker_init, tracker_step
+from fogpr_jax.sim import sensing
 
 __all__ = ["RolloutParams", "Metrics", "Trace", "Rollout", "make_rollout", "batched"]
 
 
 class RolloutParams(NamedTuple):
-    """All numeric settings of a rollout (vmappable): model, controller and scene."""
+    """All numeric settings of a rollout (vmappable): model, controller, scene and tracker."""
 
     gp: Any
     ctrl: ControlParams
     env: Any
+    tracker: TrackerParams = TrackerParams()
 
 
 class Metrics(NamedTuple):
@@ -45,7 +57,14 @@ class Metrics(NamedTuple):
       sim_failed: the scene became non-finite and was frozen.
       gp_guard: numerical recoveries in the model (pivot/Schur guards).
       gp_skipped: observations the model skipped (non-finite input).
-      lost_frac: mean fraction of feedback points lost over the episode.
+      lost_frac: mean fraction of feedback points the sensor lost over the episode.
+      stale_frac: mean fraction of feedback points the tracker could not vouch for (never seen
+        or lost for more than ``tracker.max_age`` frames).
+      track_rmse: RMS error of the tracked feedback points against the true ones [m].
+      n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated: the controller's rescue
+        counters (``fogpr_jax.control.ServoState``): steps with invalid features (zero command),
+        non-finite commands zeroed, queries shrunk by the trust region, pairs not learned
+        (command below ``min_learn_step``), commands cut to ``max_speed``.
     """
 
     success: jax.Array
@@ -57,6 +76,13 @@ class Metrics(NamedTuple):
     gp_guard: jax.Array
     gp_skipped: jax.Array
     lost_frac: jax.Array
+    stale_frac: jax.Array
+    track_rmse: jax.Array
+    n_invalid: jax.Array
+    n_nonfinite: jax.Array
+    n_query_clipped: jax.Array
+    n_gated: jax.Array
+    n_saturated: jax.Array
 
 
 class Trace(NamedTuple):
@@ -71,9 +97,13 @@ class Trace(NamedTuple):
 class _Carry(NamedTuple):
     env: Any
     ctrl: Any
+    tracker: Any
+    sensor_lost: jax.Array  # (n_points,) bool: the sensor's dropout chain
     key: jax.Array
     effort: jax.Array
     lost: jax.Array
+    stale: jax.Array
+    track_se: jax.Array
     last_bad: jax.Array  # last step index at which the error was >= tol (-1: none yet)
 
 
@@ -128,6 +158,11 @@ def make_rollout(
         )
     ctrl = servo(model, env.n_grippers, sample=sample, mirror=mirror)
     dtype = getattr(model, "dtype", None) or jnp.float64
+    # Feature units: the scene's feature changes feature_unit times as much per metre of gripper
+    # motion as a metric feature (1 for centroids, positions, distances); dx_scale is given in
+    # metric units and scaled here, so one parameter set serves every task.
+    feature_unit = float(getattr(env, "feature_unit", 1.0))
+    has_demo = hasattr(env, "goal_actions")
 
     def feats(points, mask):
         x, valid = features_lib.compute(spec, points, mask)
@@ -140,7 +175,16 @@ def make_rollout(
             gp=gp_params if gp_params is not None else gp_lib.GPParams(),
             ctrl=ControlParams(max_speed=env.max_step),
             env=env.default_params(),
+            tracker=TrackerParams(),
         )
+
+    def demo_motion(key, p_env, ctrl_p):
+        # Per-step demonstration move (n_grippers, 3): a scripted motion like the goal's (own key).
+        if not has_demo:
+            return jnp.zeros((env.n_grippers, 3), dtype)
+        total = jnp.sum(env.goal_actions(key, p_env), axis=0).astype(dtype)
+        n = jnp.maximum(jnp.asarray(ctrl_p.demo_steps, dtype), 1.0)
+        return ctrl_p.demo_scale * total / n
 
     def error_of(env_state, p_env, x_goal):
         # Metrics use the noise-free feedback points (every scene provides true_feedback).
@@ -149,27 +193,37 @@ def make_rollout(
         return jnp.linalg.norm(x_true - x_goal)
 
     def run(params: RolloutParams, key) -> tuple[Metrics, Trace]:
-        k_reset, k_loop = jax.random.split(key)
+        k_reset, k_loop, k_sense, k_demo = jax.random.split(key, 4)
         env_state = env.reset(k_reset, params.env)
         gp_mask = jnp.ones(env_state.goal_points.shape[:1], bool)
         x_goal, _ = feats(env_state.goal_points, gp_mask)
-        sp = ServoParams(gp=params.gp, ctrl=params.ctrl)
+        sp = ServoParams(gp=params.gp, ctrl=params.ctrl._replace(dx_scale=params.ctrl.dx_scale * feature_unit))
         e0 = error_of(env_state, params.env, x_goal)
+        p_drop, burst = params.env.dropout_prob, params.env.dropout_burst
+        dp_demo = demo_motion(k_demo, params.env, params.ctrl).reshape(-1)
 
         def one_step(carry: _Carry, t):
-            key, k_obs, k_ctrl = jax.random.split(carry.key, 3)
-            obs = env.observe(carry.env, params.env, k_obs)
-            x, valid = feats(obs.feedback, obs.feedback_mask)
-            ctrl_state, dp = ctrl.step(carry.ctrl, sp, x, x_goal, k_ctrl, valid)
+            key, k_obs, k_ctrl, k_lost = jax.random.split(carry.key, 4)
+            lost_pts = sensing.dropout_step(carry.sensor_lost, k_lost, p_drop, burst)
+            obs = env.observe(carry.env, params.env, k_obs, lost=lost_pts)
+            trk, est, fresh = tracker_step(carry.tracker, params.tracker, obs.feedback, obs.feedback_mask)
+            x, valid = feats(est, fresh)
+            ctrl_state, dp = ctrl.step(carry.ctrl, sp, x, x_goal, k_ctrl, valid, dp_demo=dp_demo)
+            true_fb = env.true_feedback(carry.env, params.env)
+            se = jnp.mean(jnp.where(fresh[:, None], (est - true_fb) ** 2, 0.0))
             env_state = env.step(carry.env, params.env, dp.reshape(env.n_grippers, 3))
             err = error_of(env_state, params.env, x_goal)
             lost = ~obs.feedback_mask
             new = _Carry(
                 env=env_state,
                 ctrl=ctrl_state,
+                tracker=trk,
+                sensor_lost=lost_pts,
                 key=key,
                 effort=carry.effort + jnp.linalg.norm(dp),
                 lost=carry.lost + jnp.mean(lost),
+                stale=carry.stale + jnp.mean(~fresh),
+                track_se=carry.track_se + se,
                 last_bad=jnp.where(err >= tol, t.astype(jnp.int32), carry.last_bad),
             )
             return new, Trace(err, dp, ctrl_state.var, lost)
@@ -178,12 +232,17 @@ def make_rollout(
             carry, tr = jax.lax.scan(one_step, carry, t0 + jnp.arange(stride))
             return carry, jax.tree.map(lambda a: a[-1], tr)
 
+        n_pts = env.n_points
         carry = _Carry(
             env=env_state,
             ctrl=ctrl.init(sp),
+            tracker=tracker_init(len(env.feedback_idx), dtype),
+            sensor_lost=sensing.dropout_init(k_sense, n_pts, p_drop, burst),
             key=k_loop,
             effort=jnp.zeros((), dtype),
             lost=jnp.zeros((), dtype),
+            stale=jnp.zeros((), dtype),
+            track_se=jnp.zeros((), dtype),
             last_bad=jnp.asarray(-1, jnp.int32),
         )
         carry, trace = jax.lax.scan(strided, carry, jnp.arange(0, n_steps, stride))
@@ -199,6 +258,9 @@ def make_rollout(
             gp_guard=jnp.asarray(ms.n_guard, jnp.int32),
             gp_skipped=jnp.asarray(ms.n_skipped, jnp.int32),
             lost_frac=carry.lost / n_steps,
+            stale_frac=carry.stale / n_steps,
+            track_rmse=jnp.sqrt(carry.track_se / n_steps),
+            **{k: getattr(carry.ctrl, k) for k in COUNTERS},
         )
         return metrics, trace
 

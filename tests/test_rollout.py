@@ -75,9 +75,10 @@ def test_a_seed_fully_determines_a_rollout_and_batched_equals_unbatched(fogpr_re
     for a, b in zip(jax.tree.leaves(m3), jax.tree.leaves(m3b)):
         np.testing.assert_array_equal(a, b)
     # vmap compiles a different (but equivalent) program: round-off differs, and the closed
-    # loop carries it for 300 steps (seen: 4e-5 relative on the effort, 6e-8 on errors).
+    # loop carries it for 300 steps (seen: 4e-5 relative on the effort, 6e-8 on errors, 1.5e-6 m
+    # on the tracker's RMS error of ~1e-4 m).
     for a, b in zip(jax.tree.leaves((m3, tr3)), jax.tree.leaves((m, trace))):
-        np.testing.assert_allclose(a, b[3], rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(a, b[3], rtol=1e-4, atol=1e-5)
 
 
 def test_a_world_that_blows_up_is_reported_failed_and_leaves_the_others_alone(env, keys):

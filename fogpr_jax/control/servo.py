@@ -17,6 +17,28 @@ flat over all data (the GP then predicts the mean of past commands everywhere, a
 feedback that drifts) and the linear mean barely learns. Learning uses the pair observed after the move, :math:`(\delta x_t = x_t - x_{t-1},
 \delta p_{t-1})`, applied at the start of the next step (the same update, one call).
 
+Robustness (every rescue is counted in the state, see :class:`ServoState`):
+
+- *trust region*: the query :math:`q = \eta (x_d - x)/s_x` is shrunk to norm
+  ``max_query`` × ρ when it is longer, where ρ is the RMS norm of the stored inputs for models
+  that store points (FO-GPR, standard and offline GPR: fields ``X`` and ``mask``) and 1 (model
+  input units) for the linear baseline. Far from the
+  goal a long query lies outside the stored data, where the GP's variance is ~1 and its mean
+  falls back to the poorly learned linear part; the shrunk query asks for a step of the size the
+  model has seen, in the same direction, so the loop approaches the goal at the speed of its
+  data (``n_query_clipped``). 0 disables it.
+- *excitation gate*: a pair is learned once the commands since the last learned pair add up
+  to ``min_learn_step`` (metres, per gripper): near the goal the commands shrink to the size of
+  the sensing noise, and one-step pairs would teach the model noise (1 mm of point noise is a
+  ~0.6 mm change of a 5-point centroid per step); spanning several small steps keeps the
+  signal above it. A span reaching ``max_learn_span`` steps without enough motion is dropped
+  (``n_gated``).
+- invalid features (lost points, NaN) command zero and learn nothing (``n_invalid``); a
+  non-finite command is zeroed (``n_nonfinite``); the speed cap counts ``n_saturated``.
+- *demonstration*: while ``t < demo_steps`` the step commands the caller's ``dp_demo``
+  (a scripted or hand-guided move, as the paper moved the robot by hand at the start) and learns
+  from it like any other move.
+
 The controller takes any model of the ``fogpr_jax.gp.Model`` shape (FO-GPR, standard GPR, offline
 GPR, the linear baseline). It is what users import into their own robot loops::
 
@@ -32,7 +54,11 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-__all__ = ["ControlParams", "ServoParams", "ServoState", "Controller", "servo"]
+__all__ = ["ControlParams", "ServoParams", "ServoState", "Controller", "servo", "COUNTERS"]
+
+# The rescue counters of ServoState (reported per rollout in fogpr_jax.rollout.Metrics).
+_COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated")
+COUNTERS = _COUNTERS
 
 
 class ControlParams(NamedTuple):
@@ -47,6 +73,18 @@ class ControlParams(NamedTuple):
       warmup_scale: std of each coordinate of a warm-up move (metres).
       dx_scale: feature-velocity unit of the model's inputs (features per step).
       dp_scale: gripper-velocity unit of the model's outputs (metres per step).
+      max_query: trust region: largest norm of the query eta*(x_goal - x)/dx_scale, in units of
+        the RMS norm of the model's stored inputs (models without stored points: model-input
+        units); 0 = no limit.
+      min_learn_step: smallest gripper displacement (metres, largest over grippers, summed
+        over the steps since the last learned pair) that is learned as a pair; smaller moves
+        accumulate into a longer pair; 0 = learn every step's pair.
+      max_learn_span: most steps one pair may span; a span that reaches it without enough
+        motion is dropped (counted in ``n_gated``).
+      demo_steps: number of initial steps that command the caller's ``dp_demo`` instead.
+      demo_scale: size of the rollout's scripted demonstration, as a fraction of the scene's
+        scripted goal motion (``fogpr_jax.rollout``; the controller itself only uses
+        ``demo_steps``).
     """
 
     eta: float = 0.1
@@ -56,6 +94,11 @@ class ControlParams(NamedTuple):
     warmup_scale: float = 0.005
     dx_scale: float = 0.005
     dp_scale: float = 0.01
+    max_query: float = 0.0
+    min_learn_step: float = 0.0
+    max_learn_span: int = 10
+    demo_steps: int = 0
+    demo_scale: float = 0.5
 
 
 class ServoParams(NamedTuple):
@@ -70,19 +113,33 @@ class ServoState(NamedTuple):
 
     Attributes:
       model: the model's state pytree.
-      x_prev: (dim_x,) features at the previous step.
-      dp_prev: (dim_y,) command issued at the previous step.
-      has_prev: whether ``x_prev``/``dp_prev`` hold a real step (False before the first).
+      x_prev: (dim_x,) features at the anchor: the last step a pair was learned from (the
+        previous step when every pair is learned, ``min_learn_step = 0``).
+      dp_prev: (dim_y,) commands summed since the anchor (the last command when
+        ``min_learn_step = 0``).
+      has_prev: whether ``x_prev``/``dp_prev`` hold an anchor (False before the first valid step).
+      span: steps since the anchor.
       t: number of steps taken.
       var: predictive variance at the last query (for traces).
+      n_invalid: steps with invalid features (zero command, nothing learned).
+      n_nonfinite: commands that came out non-finite and were zeroed.
+      n_query_clipped: queries shrunk to ``max_query`` (trust region).
+      n_gated: pairs not learned because their command was below ``min_learn_step``.
+      n_saturated: commands cut to ``max_speed``.
     """
 
     model: Any
     x_prev: jax.Array
     dp_prev: jax.Array
     has_prev: jax.Array
+    span: jax.Array
     t: jax.Array
     var: jax.Array
+    n_invalid: jax.Array
+    n_nonfinite: jax.Array
+    n_query_clipped: jax.Array
+    n_gated: jax.Array
+    n_saturated: jax.Array
 
 
 class Controller(NamedTuple):
@@ -94,11 +151,22 @@ class Controller(NamedTuple):
     n_grippers: int
 
 
-def _clip_per_gripper(dp: jax.Array, n_grippers: int, max_speed) -> jax.Array:
+def _clip_per_gripper(dp: jax.Array, n_grippers: int, max_speed):
+    """(clipped dp, whether any gripper was cut)."""
     d = dp.reshape(n_grippers, -1)
     norm = jnp.linalg.norm(d, axis=-1, keepdims=True)
     scale = jnp.minimum(1.0, max_speed / jnp.maximum(norm, jnp.finfo(d.dtype).tiny))
-    return (d * scale).reshape(dp.shape)
+    return (d * scale).reshape(dp.shape), jnp.any(scale < 1.0)
+
+
+def _data_radius(model_state, dtype):
+    """RMS norm of the stored inputs (1 for models that store none, or before any point)."""
+    X, mask = getattr(model_state, "X", None), getattr(model_state, "mask", None)
+    if X is None or mask is None:
+        return jnp.asarray(1.0, dtype)
+    n = jnp.sum(mask)
+    ms = jnp.sum(jnp.where(mask, jnp.sum(X * X, axis=-1), 0)) / jnp.maximum(n, 1)
+    return jnp.where(n > 0, jnp.sqrt(ms), 1.0).astype(dtype)
 
 
 def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, dtype=None) -> Controller:
@@ -134,15 +202,17 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             x_prev=jnp.zeros((dim_x,), dtype),
             dp_prev=jnp.zeros((dim_y,), dtype),
             has_prev=jnp.asarray(False),
+            span=jnp.asarray(0, jnp.int32),
             t=jnp.asarray(0, jnp.int32),
             var=jnp.asarray(1.0, dtype),
+            **{k: jnp.asarray(0, jnp.int32) for k in _COUNTERS},
         )
 
     def _check(name, a, n):
         if a.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},) (the model's dim_x), got {a.shape}")
 
-    def step(state: ServoState, params: ServoParams, x, x_goal, key, valid=True):
+    def step(state: ServoState, params: ServoParams, x, x_goal, key, valid=True, dp_demo=None):
         """One control step.
 
         Args:
@@ -152,7 +222,10 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
           x_goal: (dim_x,) goal features.
           key: PRNG key for exploration/warm-up noise.
           valid: False when the features could not be computed this step (lost points): the
-            model does not learn from this step and the command is zero.
+            model does not learn from this step and the command is zero (``n_invalid``).
+            Non-finite features count as invalid.
+          dp_demo: optional (3 * n_grippers,) demonstration move, commanded while
+            ``t < params.ctrl.demo_steps`` (learned from like any other move).
 
         Returns:
           ``(state, dp)`` with ``dp`` of shape (3 * n_grippers,).
@@ -164,8 +237,14 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         cp = params.ctrl
         valid = jnp.asarray(valid) & jnp.all(jnp.isfinite(x))
 
-        # Learn from the move just made: (x_t - x_{t-1}) was caused by dp_{t-1}.
-        learn = state.has_prev & valid
+        # Learn from the moves since the anchor: (x_t - x_anchor) was caused by the commands
+        # summed since then, once they add up to min_learn_step (a pair of small noisy moves
+        # teaches noise: the span grows until the signal does, up to max_learn_span steps).
+        big = jnp.max(jnp.linalg.norm(state.dp_prev.reshape(n_grippers, 3), axis=-1)) >= cp.min_learn_step
+        too_long = state.span >= cp.max_learn_span
+        learn = state.has_prev & valid & big
+        gated = state.has_prev & valid & ~big & too_long  # span exhausted: dropped, not learned
+        re_anchor = valid & (learn | gated | ~state.has_prev)
         # cond, not where: a single robot loop then skips the O(M^2) update (vmap turns it into
         # a select, which is what a batch needs anyway).
         dx_obs = (x - state.x_prev) / cp.dx_scale
@@ -179,7 +258,12 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
 
         model_state = jax.lax.cond(learn, learn_fn, lambda s: s, state.model)
 
-        mean, var = model.predict(model_state, params.gp, cp.eta * (x_goal - x) / cp.dx_scale)
+        q = cp.eta * (x_goal - x) / cp.dx_scale
+        q_norm = jnp.linalg.norm(q)
+        radius = cp.max_query * _data_radius(model_state, dtype)
+        clip_q = (cp.max_query > 0) & (q_norm > radius)
+        q = jnp.where(clip_q, q * (radius / jnp.maximum(q_norm, jnp.finfo(dtype).tiny)), q)
+        mean, var = model.predict(model_state, params.gp, q)
         mean = mean.astype(dtype) * cp.dp_scale
         var = jnp.maximum(jnp.asarray(var, dtype), 0.0)
         k_explore, k_warm = jax.random.split(key)
@@ -190,16 +274,27 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             dp = mean
         warm = jax.random.normal(k_warm, (dim_y,), dtype) * cp.warmup_scale
         dp = jnp.where(state.t < cp.warmup_steps, warm, dp)
-        dp = jnp.where(valid & jnp.all(jnp.isfinite(dp)), dp, jnp.zeros_like(dp))
-        dp = _clip_per_gripper(dp, n_grippers, jnp.asarray(cp.max_speed, dtype))
+        if dp_demo is not None:
+            dp_demo = jnp.asarray(dp_demo, dtype).reshape(dim_y)
+            dp = jnp.where(state.t < cp.demo_steps, dp_demo, dp)
+        finite = jnp.all(jnp.isfinite(dp))
+        dp = jnp.where(valid & finite, dp, jnp.zeros_like(dp))
+        dp, saturated = _clip_per_gripper(dp, n_grippers, jnp.asarray(cp.max_speed, dtype))
+        one = lambda c: jnp.asarray(c, jnp.int32)  # noqa: E731
 
         new = ServoState(
             model=model_state,
-            x_prev=jnp.where(valid, x, state.x_prev),
-            dp_prev=dp,
-            has_prev=valid,
+            x_prev=jnp.where(re_anchor, x, state.x_prev),
+            dp_prev=jnp.where(re_anchor, 0.0, state.dp_prev) + dp,
+            has_prev=state.has_prev | valid,
+            span=jnp.where(re_anchor, 1, state.span + 1).astype(jnp.int32),
             t=state.t + 1,
             var=var,
+            n_invalid=state.n_invalid + one(~valid),
+            n_nonfinite=state.n_nonfinite + one(valid & ~finite),
+            n_query_clipped=state.n_query_clipped + one(valid & clip_q),
+            n_gated=state.n_gated + one(gated),
+            n_saturated=state.n_saturated + one(valid & saturated),
         )
         return new, dp
 

@@ -55,7 +55,8 @@ def test_lost_features_neither_teach_the_model_nor_move_the_grippers(model, rng)
     s, _ = ctrl.step(s, p, rng.normal(size=DX), jnp.zeros(DX), jax.random.PRNGKey(0))
     s2, dp = ctrl.step(s, p, rng.normal(size=DX), jnp.zeros(DX), jax.random.PRNGKey(1), False)
     np.testing.assert_array_equal(dp, 0.0)
-    assert int(s2.model.count) == 0 and not bool(s2.has_prev)
+    assert int(s2.model.count) == 0
+    np.testing.assert_array_equal(s2.x_prev, s.x_prev)  # the anchor stays at the last valid step
     # NaN features count as lost, too
     s3, dp = ctrl.step(s, p, jnp.full(DX, jnp.nan), jnp.zeros(DX), jax.random.PRNGKey(2))
     np.testing.assert_array_equal(dp, 0.0)
