@@ -1,37 +1,9 @@
 # Peg-in-hole with a stretchable fabric (paper §V-C).
-# Default config; numeric keys name fields of the task's params (fogpr_jax.gp.GPParams,
-# fogpr_jax.control.ControlParams, the scene's EnvParams). Sweep files in sweeps/ use it as base.
+# Everything numeric comes from base.yaml (the one parameter set of all five tasks); this file
+# names only what is the task's. Numeric keys name fields of fogpr_jax.gp.GPParams,
+# fogpr_jax.control.ControlParams, fogpr_jax.features.TrackerParams and the scene's EnvParams.
+base: base.yaml
 name: peg_in_hole_stretchable
 task: peg_in_hole_stretchable
-backend: c
-steps: 300
-seeds: 8
-chunk_size: 32
 output:
   dir: results/peg_in_hole_stretchable
-  traces: true
-model:
-  kind: fogpr
-  max_capacity: 300
-  forgetting: max_rowsum
-  dtype: float64
-  sigma_rbf: 0.6
-  # sigma_n: the physics' lag and residual motion make the pairs (dx_t, dp_{t-1}) noisy at
-  # the 10 % level of a step (dp_scale units); 1e-3 interpolates that noise and drifts off.
-  sigma_n: 0.1
-  capacity: 200
-controller:
-  # eta 0.2: the query eta*(x_goal - x) stays within the feature steps the data holds.
-  eta: 0.2
-  max_speed: 0.01
-  # explore_scale: the exploration noise must stay below the 5 mm tolerance at the goal
-  # (steady-state std ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)); 2e-3 never settles.
-  explore_scale: 5.0e-4
-  warmup_steps: 10
-  # Not needed in principle (6 features, 6 coordinates), but the physics' residual lag gives
-  # pairs with dx ~ 0 and dp != 0 that offset the map at the goal; measured 8 seeds x 150
-  # steps: 4/8 -> 7/8 (stretchable), 3/8 -> 6/8 (unstretchable).
-  mirror: true
-env:
-  noise_std: 0.0
-  dropout_prob: 0.0

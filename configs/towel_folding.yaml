@@ -1,28 +1,14 @@
-# Towel folding: two grippers fold a towel (paper §V-D).
-# Default config; numeric keys name fields of the task's params (fogpr_jax.gp.GPParams,
-# fogpr_jax.control.ControlParams, the scene's EnvParams). Sweep files in sweeps/ use it as base.
+# Towel folding: two grippers fold a towel lying on a table (paper §V-D).
+# Everything numeric comes from base.yaml (the one parameter set of all five tasks); this file
+# names only what is the task's. Numeric keys name fields of fogpr_jax.gp.GPParams,
+# fogpr_jax.control.ControlParams, fogpr_jax.features.TrackerParams and the scene's EnvParams.
+base: base.yaml
 name: towel_folding
 task: towel_folding
-backend: c
-steps: 300
-seeds: 8
-chunk_size: 32
 output:
   dir: results/towel_folding
-  traces: true
-model:
-  kind: fogpr
-  max_capacity: 300
-  forgetting: max_rowsum
-  dtype: float64
-  sigma_rbf: 0.6
-  sigma_n: 1.0e-3
-  capacity: 200
 controller:
-  eta: 0.1
-  max_speed: 0.01
-  explore_scale: 0.002
-  warmup_steps: 10
-env:
-  noise_std: 0.0
-  dropout_prob: 0.0
+  # The paper moved the robot by hand at the start to give FO-GPR enough data: a scripted
+  # demonstration toward a fold (half the size of a goal fold, own random direction) first.
+  demo_steps: 30
+  demo_scale: 0.5

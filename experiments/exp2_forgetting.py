@@ -51,6 +51,8 @@ def run_model(cfg: dict, kind: str):
         gp=p.gp._replace(capacity=cap, sigma_rbf=float(cfg["sigma_rbf"])),
         ctrl=p.ctrl._replace(eta=float(cfg["eta"]), warmup_steps=int(cfg["random_steps"]),
                              warmup_scale=float(cfg["random_scale"])),
+        # The paper's idealised setting: exact points straight to the features (no filter).
+        tracker=p.tracker._replace(enabled=float(cfg.get("tracker", 0.0))),
     )
     seeds = int(cfg["seeds"])
     pb = jax.tree.map(lambda a: jnp.broadcast_to(jnp.asarray(a), (seeds,)), p)

@@ -127,8 +127,9 @@ def test_exp2_fogpr_final_command_is_smaller_than_standard_gpr(exp2):
         "the random phase must be the same for both models (same seeds)"
     assert fo["success"] == 1.0 and sg["success"] == 1.0  # both reach the goal...
     # ...but standard GPR's output stalls there (the random moves it keeps bias the prediction
-    # at dx ~ 0) while FO-GPR's keeps decaying: ~300x apart at this size, asserted 10x.
-    assert fo["cmd_norm_final_mm"] < 0.1 * sg["cmd_norm_final_mm"]
+    # at dx ~ 0) while FO-GPR's keeps decaying: ~10x apart at this size with the normalised mean
+    # (~300x with the plain-SGD mean, whose larger W carried more of the bias), asserted 5x.
+    assert fo["cmd_norm_final_mm"] < 0.2 * sg["cmd_norm_final_mm"]
 
 
 def test_exp3_writes_its_report_and_figure(exp3):

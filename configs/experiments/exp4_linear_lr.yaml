@@ -12,4 +12,4 @@ model:
   kind: linear
 axes:
   task: [rolled_towel, peg_in_hole_stretchable]
-  model.linear_lr: [0.01, 0.03, 0.1, 0.3, 1.0]
+  model.linear_lr: [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]

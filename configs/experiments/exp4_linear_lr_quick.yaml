@@ -5,4 +5,4 @@ seeds: 1
 chunk_size: 5
 axes:
   task: [synthetic]
-  model.linear_lr: [0.01, 0.03, 0.1, 0.3, 1.0]
+  model.linear_lr: [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]

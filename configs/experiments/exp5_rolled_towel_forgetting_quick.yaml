@@ -1,5 +1,6 @@
 # --quick size of exp5_rolled_towel_forgetting.yaml (seconds; used by tests/test_experiments.py).
 base: exp5_rolled_towel_forgetting.yaml
+robot: false        # free-floating grippers keep the test-sized run cheap (the full size has the YuMi)
 steps: 30
 seeds: 1
 chunk_size: 1

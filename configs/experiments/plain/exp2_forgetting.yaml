@@ -10,6 +10,7 @@ sigma_rbf: 0.6
 eta: 0.1
 sample: false            # the command is the predictive mean (the model's output)
 mirror: false
+tracker: 0               # exact points straight to the features (1: through the point tracker)
 seeds: 3
 tail: 50                 # steps at the end averaged for the final command norm
 env_overrides: {}

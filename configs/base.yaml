@@ -1,0 +1,65 @@
+# The one parameter set shared by the paper's five physics tasks (configs/<task>.yaml inherit
+# it with `base: base.yaml` and set only what is the task's: scene, tolerance, demonstration).
+# Tuned on seeds 0-99 only; benchmarks/bench_physics_success.py reports it on seeds 1000-1031.
+# Units: metres for gripper motion and point noise, control steps (frames) for times.
+backend: c
+# The YuMi in the loop (differential IK decides what the grippers reach), as in the paper.
+robot: true
+steps: 300
+seeds: 8
+chunk_size: 32
+output:
+  traces: true
+model:
+  kind: fogpr
+  max_capacity: 300
+  forgetting: max_rowsum
+  dtype: float64
+  sigma_rbf: 0.6
+  # sigma_n (dp_scale units): the pairs (dx_t, dp_{t-1}) are noisy at the 10 % level of a step
+  # from the physics' lag; 1 mm of point noise adds ~0.1-0.3 of a step after the tracker.
+  # 1e-3 (the paper's) interpolates that noise and drifts off.
+  sigma_n: 0.1
+  capacity: 300
+  # Normalised (NLMS) steps: bounded for 0 < rate < 2 at any feature size (fogpr_jax.gp.mean).
+  mean_lr: 0.5
+  # Linear baseline (model.kind: linear): the best single rate over the tasks, normalised.
+  normalized: true
+  linear_lr: 0.3
+  linear_eps: 1.0
+controller:
+  eta: 0.2
+  max_speed: 0.01
+  # Exploration noise below the 5 mm tolerance at the goal (steady-state std
+  # ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)).
+  explore_scale: 5.0e-4
+  warmup_steps: 10
+  warmup_scale: 0.005
+  dx_scale: 0.005
+  dp_scale: 0.01
+  # Trust region: queries no longer than 1.5x the RMS norm of the stored inputs.
+  max_query: 0.0
+  # Pairs from commands under 0.5 mm are not learned: they are the size of the sensing noise.
+  min_learn_step: 5.0e-4
+  demo_steps: 0
+  demo_scale: 0.5
+  # Learn each move's mirror (-dx, -dp) too: removes the null-space drift where features are
+  # fewer than gripper coordinates, and the lag offset at the goal (fogpr_jax.control.servo).
+  mirror: true
+tracker:
+  enabled: 1.0
+  # The camera's noise (m per coordinate) and how fast a point's velocity changes (m/frame^2).
+  meas_std: 1.0e-3
+  # Large enough not to lag behind commanded moves (a step can change a point's velocity by
+  # millimetres per frame); the filter's main job here is holding lost points.
+  accel_std: 5.0e-3
+  init_vel_std: 1.0e-2
+  # Lost points follow their seen neighbours' motion for up to 10 frames, then their features
+  # are invalid and the controller waits (zero command: the quasi-static object stays put).
+  max_age: 10
+  lost_velocity: 0.0
+  neighbour_motion: 1.0
+env:
+  noise_std: 0.0
+  dropout_prob: 0.0
+  dropout_burst: 5.0
