@@ -39,8 +39,9 @@ controller:
   dp_scale: 0.01
   # Trust region: queries no longer than 1.5x the RMS norm of the stored inputs.
   max_query: 0.0
-  # Pairs from commands under 0.5 mm are not learned: they are the size of the sensing noise.
-  min_learn_step: 5.0e-4
+  # A pair spans steps until the commands add up to 3 mm (one-step pairs near the goal are
+  # the size of the sensing noise), at most max_learn_span steps.
+  min_learn_step: 3.0e-3
   demo_steps: 0
   demo_scale: 0.5
   # Learn each move's mirror (-dx, -dp) too: removes the null-space drift where features are
@@ -59,6 +60,7 @@ tracker:
   max_age: 10
   lost_velocity: 0.0
   neighbour_motion: 1.0
+  command_model: 0.0
 env:
   noise_std: 0.0
   dropout_prob: 0.0

@@ -99,6 +99,7 @@ class _Carry(NamedTuple):
     ctrl: Any
     tracker: Any
     sensor_lost: jax.Array  # (n_points,) bool: the sensor's dropout chain
+    last_dp: jax.Array      # the command applied since the last observation (for the tracker)
     key: jax.Array
     effort: jax.Array
     lost: jax.Array
@@ -206,7 +207,8 @@ def make_rollout(
             key, k_obs, k_ctrl, k_lost = jax.random.split(carry.key, 4)
             lost_pts = sensing.dropout_step(carry.sensor_lost, k_lost, p_drop, burst)
             obs = env.observe(carry.env, params.env, k_obs, lost=lost_pts)
-            trk, est, fresh = tracker_step(carry.tracker, params.tracker, obs.feedback, obs.feedback_mask)
+            trk, est, fresh = tracker_step(carry.tracker, params.tracker, obs.feedback, obs.feedback_mask,
+                                           carry.last_dp)
             x, valid = feats(est, fresh)
             ctrl_state, dp = ctrl.step(carry.ctrl, sp, x, x_goal, k_ctrl, valid, dp_demo=dp_demo)
             true_fb = env.true_feedback(carry.env, params.env)
@@ -219,6 +221,7 @@ def make_rollout(
                 ctrl=ctrl_state,
                 tracker=trk,
                 sensor_lost=lost_pts,
+                last_dp=dp,
                 key=key,
                 effort=carry.effort + jnp.linalg.norm(dp),
                 lost=carry.lost + jnp.mean(lost),
@@ -236,8 +239,9 @@ def make_rollout(
         carry = _Carry(
             env=env_state,
             ctrl=ctrl.init(sp),
-            tracker=tracker_init(len(env.feedback_idx), dtype),
+            tracker=tracker_init(len(env.feedback_idx), dtype, n_command=3 * env.n_grippers),
             sensor_lost=sensing.dropout_init(k_sense, n_pts, p_drop, burst),
+            last_dp=jnp.zeros((3 * env.n_grippers,), dtype),
             key=k_loop,
             effort=jnp.zeros((), dtype),
             lost=jnp.zeros((), dtype),

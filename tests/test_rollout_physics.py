@@ -11,12 +11,14 @@ unstretchable 0.14, 2/4; peg stretchable 0.05, 3/4; rolled towel 0.05, 2/4; plas
 0.10, 1/4; towel folding 0.54, 0/4. 60 steps are short: the full-size sweeps (150 steps) converge on more seeds.
 """
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fogpr_jax import features, gp, rollout, sim
+from fogpr_jax import config, experiment, features, gp, rollout, sim
 
 SEEDS = 4
 
@@ -34,11 +36,13 @@ SCENES = {
 }
 
 
-def _ctrl(p, env):
-    # The task configs' controller and model settings (configs/<task>.yaml).
+def _ctrl(p, env, name):
+    # The one shared parameter set (configs/base.yaml, through the task's config), at capacity 100.
+    cfg = config.load_config(Path(__file__).resolve().parents[1] / "configs" / f"{name}.yaml")
+    p = experiment.apply_numeric(cfg, p)
     return p._replace(
-        ctrl=p.ctrl._replace(eta=0.2, explore_scale=5e-4, warmup_steps=10, max_speed=env.max_step),
-        gp=p.gp._replace(sigma_n=0.1, capacity=100),
+        ctrl=p.ctrl._replace(max_speed=jnp.asarray(env.max_step, p.ctrl.max_speed.dtype)),
+        gp=p.gp._replace(capacity=jnp.asarray(100)),
         env=p.env._replace(goal_magnitude=jnp.asarray(0.02, p.env.goal_magnitude.dtype),
                            goal_scale=jnp.asarray(0.5, p.env.goal_scale.dtype)),
     )
@@ -52,7 +56,7 @@ def result(request):
     dim_x = features.make_spec(env.feature, **dict(env.feature_kwargs)).dim
     model = gp.make("fogpr", dim_x=dim_x, dim_y=3 * env.n_grippers, max_capacity=100)
     ro = rollout.make_rollout(env, model, n_steps=steps, tol=5e-3, stride=steps // 6, mirror=mirror)
-    p = _ctrl(ro.default_params(), env)
+    p = _ctrl(ro.default_params(), env, name)
     keys = jax.random.split(jax.random.PRNGKey(0), SEEDS)
     m, trace = rollout.batched(ro, None)(p, keys)
     return name, env, p, keys, m, trace, shrink, n_ok

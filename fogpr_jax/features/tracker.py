@@ -53,6 +53,15 @@ class TrackerParams(NamedTuple):
         last). A deformable object moves coherently: a lost point moves about as the points
         next to it do, which many noisy measurements estimate far better than the point's own
         extrapolated velocity (that drifts by millimetres within a few frames under 1 mm noise).
+      command_model: 1 uses the command-aware model when the tracker knows the commands
+        (``tracker_init(..., n_command=U)`` and ``command`` given to :func:`tracker_step`);
+        0 (default) keeps the constant-velocity model. On the simulated scenes it did not
+        help in closed loop (rolled towel, 8 seeds: clean 8/8 -> 5/8, noisy 3/8 -> 3/8,
+        tracking error 1.5 mm either way): the physics' lag spreads a command's effect over
+        several frames, which one gain per point cannot represent.
+      gain_lr: NLMS rate of each point's command gain G_i (displacement per unit command).
+      step_std: process noise of the command-aware model per frame at rest [m].
+      command_std: its extra process noise per metre of command (relative error of G_i u).
     """
 
     enabled: float = 1.0
@@ -62,6 +71,10 @@ class TrackerParams(NamedTuple):
     max_age: float = 10.0
     lost_velocity: float = 0.0
     neighbour_motion: float = 1.0
+    command_model: float = 0.0
+    gain_lr: float = 0.2
+    step_std: float = 2e-4
+    command_std: float = 0.1
 
 
 class TrackerState(NamedTuple):
@@ -71,6 +84,8 @@ class TrackerState(NamedTuple):
       pos: (N, 3) position estimates.  vel: (N, 3) velocity estimates (per frame).
       P: (N, 2, 2) covariance of (position, velocity) per axis.
       age: (N,) int32 frames since the last measurement.  seen: (N,) bool, ever measured.
+      G: (N, 3, U) command gains of the command-aware model (U = 0: none).
+      Pc: (N,) position variance per axis of the command-aware model.
     """
 
     pos: jax.Array
@@ -78,17 +93,45 @@ class TrackerState(NamedTuple):
     P: jax.Array
     age: jax.Array
     seen: jax.Array
+    G: jax.Array
+    Pc: jax.Array
 
 
-def tracker_init(n_points: int, dtype=jnp.float64) -> TrackerState:
-    """An empty tracker for ``n_points`` points (nothing seen yet)."""
+def tracker_init(n_points: int, dtype=jnp.float64, n_command: int = 0) -> TrackerState:
+    """An empty tracker for ``n_points`` points (nothing seen yet); ``n_command`` = size U of
+    the command the caller will pass (0: constant-velocity model only)."""
     return TrackerState(
         pos=jnp.zeros((n_points, 3), dtype),
         vel=jnp.zeros((n_points, 3), dtype),
         P=jnp.zeros((n_points, 2, 2), dtype),
         age=jnp.zeros((n_points,), jnp.int32),
         seen=jnp.zeros((n_points,), bool),
+        G=jnp.zeros((n_points, 3, n_command), dtype),
+        Pc=jnp.zeros((n_points,), dtype),
     )
+
+
+def _command_model(state: TrackerState, p: TrackerParams, z, m, u):
+    """Command-aware filter: p_i ← p_i + G_i u (predict), Kalman update, NLMS on G_i.
+
+    Returns (pos, Pc, G) for all points (lost points: the prediction).
+    """
+    dt = state.pos.dtype
+    r2 = jnp.asarray(p.meas_std, dt) ** 2
+    un2 = jnp.dot(u, u)
+    pred = state.pos + state.G @ u
+    q2 = jnp.asarray(p.step_std, dt) ** 2 + (jnp.asarray(p.command_std, dt) ** 2) * un2
+    P_p = state.Pc + q2
+    K = P_p / (P_p + r2)
+    upd = m & state.seen
+    first = m & ~state.seen
+    pos = jnp.where(upd[:, None], pred + K[:, None] * (z - pred), jnp.where(first[:, None], z, pred))
+    Pc = jnp.where(upd, (1 - K) * P_p, jnp.where(first, r2, P_p))
+    # NLMS on each seen point's gain from its measured displacement (eps: a 1 mm command)
+    e = z - pred
+    lr = jnp.asarray(p.gain_lr, dt) / (1e-6 + un2)
+    G = state.G + jnp.where(upd[:, None, None], lr * e[:, :, None] * u[None, None, :], 0.0)
+    return pos, Pc, G
 
 
 def _predict(pos, vel, P, q):
@@ -119,7 +162,7 @@ def _one(pos, vel, P, age, seen, z, m, p: TrackerParams):
     return pos_n, vel_n, P_n, age_n, seen | m
 
 
-def tracker_step(state: TrackerState, params: TrackerParams, points, mask):
+def tracker_step(state: TrackerState, params: TrackerParams, points, mask, command=None):
     """Fuse one observation.
 
     Args:
@@ -127,6 +170,11 @@ def tracker_step(state: TrackerState, params: TrackerParams, points, mask):
       params: :class:`TrackerParams`.
       points: (N, 3) observed positions (values of lost points are ignored; NaN allowed there).
       mask: (N,) bool, True where the point was observed this frame.
+      command: optional (U,) gripper displacement applied since the previous frame (U as
+        given to :func:`tracker_init`); with ``params.command_model`` on, positions are
+        predicted as p_i + G_i u with per-point gains G_i learned online (NLMS), which removes
+        the lag of the constant-velocity model when commands change and predicts lost points
+        from what the robot did.
 
     Returns:
       ``(state, estimate (N, 3), fresh (N,) bool)``: fresh = seen and ``age <= max_age``.
@@ -146,7 +194,14 @@ def tracker_step(state: TrackerState, params: TrackerParams, points, mask):
     nbr = (w @ disp) / jnp.maximum(jnp.sum(w, axis=1, keepdims=True), 1e-30)
     follow = state.seen & ~mask & jnp.any(moved)
     pos = jnp.where(follow[:, None], pos + jnp.asarray(params.neighbour_motion, pos.dtype) * nbr, pos)
-    new = TrackerState(pos, vel, P, age.astype(jnp.int32), seen)
+    G, Pc = state.G, state.Pc
+    if command is not None and state.G.shape[-1] > 0:
+        u = jnp.asarray(command, state.pos.dtype).reshape(state.G.shape[-1])
+        pos_c, Pc_c, G_c = _command_model(state, params, z, mask, u)
+        use = jnp.asarray(params.command_model) > 0.5
+        pos = jnp.where(use, pos_c, pos)
+        Pc, G = jnp.where(use, Pc_c, Pc), jnp.where(use, G_c, G)
+    new = TrackerState(pos, vel, P, age.astype(jnp.int32), seen, G, Pc)
     fresh = seen & (age <= jnp.asarray(params.max_age))
     on = jnp.asarray(params.enabled) > 0.5
     est = jnp.where(on, pos, jnp.where(mask[:, None], points, 0.0))

@@ -113,3 +113,36 @@ def test_a_lost_point_follows_its_neighbours_motion_under_noise():
     # worse (~5 cm); following the neighbours leaves the random walk of their noisy motion (~4 mm)
     assert errs["hold"] > 0.01
     assert errs["neighbours"] < 6e-3 and errs["neighbours"] < 0.35 * errs["hold"], errs
+
+
+def test_the_command_aware_model_learns_each_points_gain_and_filters_below_the_noise():
+    # Points move by G_i u_t for random commands u_t (a quasi-static object); r = 1 mm noise.
+    rng = np.random.default_rng(3)
+    T, N, U, r = 400, 6, 6, 1e-3
+    G_true = 0.5 * rng.normal(size=(N, 3, U))
+    u = 3e-3 * rng.normal(size=(T, U)) * (rng.uniform(size=(T, 1)) < 0.7)  # moves and pauses
+    truth = np.cumsum(np.einsum("nij,tj->tni", G_true, u), axis=0)
+    z = truth + r * rng.normal(size=truth.shape)
+    masks = np.ones((T, N), bool)
+    masks[300:320, 0] = False  # point 0 lost for 20 frames while the robot moves
+
+    def run(params, n_command):
+        def f(s, xs):
+            zi, mi, ui = xs
+            s, est, fresh = tracker_step(s, params, zi, mi, ui)
+            return s, est
+
+        s0 = tracker_init(N, n_command=n_command)
+        return np.asarray(jax.jit(lambda s: jax.lax.scan(f, s, (jnp.asarray(z), jnp.asarray(masks),
+                                                                 jnp.asarray(u))))(s0)[1])
+
+    est = run(TrackerParams(meas_std=r, command_model=1.0), U)
+    cv = run(TrackerParams(meas_std=r, command_model=0.0, neighbour_motion=0.0), U)
+    seen = slice(150, 300)
+    rmse = np.sqrt(np.mean((est[seen] - truth[seen]) ** 2))
+    rmse_cv = np.sqrt(np.mean((cv[seen] - truth[seen]) ** 2))
+    assert rmse < 0.6 * r and rmse < 0.6 * rmse_cv, (rmse, rmse_cv)
+    # the lost point is predicted from the commands (20 frames of ~5 mm moves)
+    e_cmd = np.linalg.norm(est[319, 0] - truth[319, 0])
+    e_cv = np.linalg.norm(cv[319, 0] - truth[319, 0])
+    assert e_cmd < 4e-3 and e_cmd < 0.5 * e_cv, (e_cmd, e_cv)
