@@ -276,7 +276,8 @@ def test_float64_without_x64_raises_a_clear_error():
 
 def test_a_diverging_mean_rate_is_dropped_and_counted():
     model = gp.fogpr(max_capacity=5, dim_x=2, dim_y=1)
+    # The normalised step is e δxᵀ / (1 + ‖δx‖²) · mean_lr: 5e9 · 1e300 overflows.
     params = gp.GPParams(mean_lr=1e300, capacity=5)
-    s = model.update(model.init(params), params, np.array([1e10, 0.0]), np.array([1e10]))
+    s = model.update(model.init(params), params, np.array([1.0, 0.0]), np.array([1e10]))
     assert int(s.n_guard) == 1 and np.all(np.isfinite(np.asarray(s.W)))
     assert int(s.count) == 1  # the GP part still took the point
