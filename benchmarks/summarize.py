@@ -104,7 +104,42 @@ def sim():
     return "\n".join(out)
 
 
+def physics():
+    d = _load("physics_success")
+    if not d or "rows" not in d or not d["rows"] or "condition" not in d["rows"][0]:
+        return ""
+    m = d["meta"]
+    tab = {}
+    for r in d["rows"]:
+        tab.setdefault(r["task"], {})[(r["method"], r["condition"])] = r
+    methods = [k for k in ("fogpr", "linear", "offline") if any((k, "clean") in v for v in tab.values())]
+    head = ["task"] + [f"{k} {c}" for k in methods for c in ("clean", "noisy")]
+    rows = []
+    for task, v in tab.items():
+        cells = []
+        for k in methods:
+            for c in ("clean", "noisy"):
+                r = v.get((k, c))
+                cells.append("—" if r is None else f"{r['successes']}/{r['n']} ({r['ratio_median']:.2f})")
+        rows.append((task, *cells))
+    resc = []
+    for task, v in tab.items():
+        for (k, c), r in sorted(v.items()):
+            rc = r["rescues"]
+            conv = "—" if r["steps_to_converge_median"] is None else f"{r['steps_to_converge_median']:.0f}"
+            resc.append((task, k, c, conv, rc["n_invalid"], rc["n_nonfinite"], rc["n_query_clipped"],
+                         rc["n_gated"], rc["n_saturated"], rc["gp_guard"] + rc["gp_skipped"], rc["sim_failed"]))
+    return "\n".join([
+        f"**Closed-loop success**, seeds {m['seeds']} (never used for tuning; tuning: {m['tuning_seeds']}), "
+        f"{m['steps']} steps, k/n (median final/initial error); noisy = 1 mm noise + 10 % dropout in "
+        f"bursts of 5 frames",
+        _table(head, rows), "",
+        "**Rescues** summed over the seeds (median steps to converge over successes)",
+        _table(["task", "method", "cond", "conv", "invalid", "non-finite", "query clipped", "gated",
+                "saturated", "GP guard+skip", "failed worlds"], resc)])
+
+
 if __name__ == "__main__":
-    for part in (gp(), features(), controller(), sim()):
+    for part in (physics(), gp(), features(), controller(), sim()):
         if part:
             print(part, end="\n\n")

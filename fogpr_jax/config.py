@@ -172,7 +172,7 @@ TASKS: list[str] = [
 TOP_LEVEL: dict[str, Field] = {
     "name": Field(str, None, doc="a label for the results", axis=False),
     "task": Field(str, "synthetic", doc="the scene/task to run (see fogpr_jax.config.TASKS)"),
-    "backend": Field(str, "c", choices=("c", "warp", "mjx"),
+    "backend": Field(str, "c", choices="fogpr_jax.sim.env:BACKENDS",
                      doc="simulation backend (fogpr_jax.sim.load: MuJoCo C threads or Warp)"),
     "robot": Field(bool, False, doc="drive the grippers through the YuMi's IK (MuJoCo scenes)"),
     "steps": Field(int, 200, lo=1, doc="control steps per rollout"),
@@ -271,6 +271,10 @@ for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.wa
            "model.linear_lr", "model.linear_eps", "tracker.max_age"):
     register_constraint(_k, nonnegative)
 register_constraint("env.dropout_prob", probability)
+for _k in ("model.hyper_every", "model.hyper_steps", "model.hyper_lr"):
+    register_constraint(_k, nonnegative)
+for _k in ("model.sigma_rbf_min", "model.sigma_rbf_max", "model.sigma_n_min", "model.sigma_n_max"):
+    register_constraint(_k, positive)
 for _k in ("tracker.meas_std", "tracker.accel_std", "tracker.init_vel_std"):
     register_constraint(_k, positive)
 register_constraint("model.learn_until", lambda v, _s: None if v >= -1 else

@@ -65,6 +65,9 @@ class Metrics(NamedTuple):
         counters (``fogpr_jax.control.ServoState``): steps with invalid features (zero command),
         non-finite commands zeroed, queries shrunk by the trust region, pairs not learned
         (command below ``min_learn_step``), commands cut to ``max_speed``.
+      gp_sigma_rbf, gp_sigma_n: the model's σ_RBF and σ_n at the end (learned online when
+        ``model.hyper_every > 0``; NaN for models without them); gp_hyper_clamped: times an
+        adapted value was clipped to its bounds.
     """
 
     success: jax.Array
@@ -83,6 +86,9 @@ class Metrics(NamedTuple):
     n_query_clipped: jax.Array
     n_gated: jax.Array
     n_saturated: jax.Array
+    gp_sigma_rbf: jax.Array
+    gp_sigma_n: jax.Array
+    gp_hyper_clamped: jax.Array
 
 
 class Trace(NamedTuple):
@@ -99,7 +105,9 @@ class _Carry(NamedTuple):
     ctrl: Any
     tracker: Any
     sensor_lost: jax.Array  # (n_points,) bool: the sensor's dropout chain
-    last_dp: jax.Array      # the command applied since the last observation (for the tracker)
+    last_dp: jax.Array      # the last two commands (for the tracker's command-aware model):
+                            # (2 * dim_y,) newest first; the physics' lag spreads a command
+                            # over this frame and the next
     key: jax.Array
     effort: jax.Array
     lost: jax.Array
@@ -221,7 +229,7 @@ def make_rollout(
                 ctrl=ctrl_state,
                 tracker=trk,
                 sensor_lost=lost_pts,
-                last_dp=dp,
+                last_dp=jnp.concatenate([dp, carry.last_dp[: dp.shape[0]]]),
                 key=key,
                 effort=carry.effort + jnp.linalg.norm(dp),
                 lost=carry.lost + jnp.mean(lost),
@@ -239,9 +247,9 @@ def make_rollout(
         carry = _Carry(
             env=env_state,
             ctrl=ctrl.init(sp),
-            tracker=tracker_init(len(env.feedback_idx), dtype, n_command=3 * env.n_grippers),
+            tracker=tracker_init(len(env.feedback_idx), dtype, n_command=6 * env.n_grippers),
             sensor_lost=sensing.dropout_init(k_sense, n_pts, p_drop, burst),
-            last_dp=jnp.zeros((3 * env.n_grippers,), dtype),
+            last_dp=jnp.zeros((6 * env.n_grippers,), dtype),
             key=k_loop,
             effort=jnp.zeros((), dtype),
             lost=jnp.zeros((), dtype),
@@ -265,6 +273,9 @@ def make_rollout(
             stale_frac=carry.stale / n_steps,
             track_rmse=jnp.sqrt(carry.track_se / n_steps),
             **{k: getattr(carry.ctrl, k) for k in COUNTERS},
+            gp_sigma_rbf=jnp.asarray(getattr(ms, "sigma_rbf", jnp.nan), dtype),
+            gp_sigma_n=jnp.asarray(getattr(ms, "sigma_n", jnp.nan), dtype),
+            gp_hyper_clamped=jnp.asarray(getattr(ms, "n_hyper_clamped", 0), jnp.int32),
         )
         return metrics, trace
 

@@ -56,9 +56,10 @@ class TrackerParams(NamedTuple):
       command_model: 1 uses the command-aware model when the tracker knows the commands
         (``tracker_init(..., n_command=U)`` and ``command`` given to :func:`tracker_step`);
         0 (default) keeps the constant-velocity model. On the simulated scenes it did not
-        help in closed loop (rolled towel, 8 seeds: clean 8/8 -> 5/8, noisy 3/8 -> 3/8,
-        tracking error 1.5 mm either way): the physics' lag spreads a command's effect over
-        several frames, which one gain per point cannot represent.
+        help in closed loop (rolled towel, seeds 0-7, 150 steps: clean 8/8 -> 5/8, noisy
+        3/8 -> 3/8, tracking error 1.5 mm either way, with the last command or the last two
+        as input: the rollout passes two, as the physics' lag spreads a command over two
+        frames).
       gain_lr: NLMS rate of each point's command gain G_i (displacement per unit command).
       step_std: process noise of the command-aware model per frame at rest [m].
       command_std: its extra process noise per metre of command (relative error of G_i u).

@@ -61,8 +61,11 @@ import numpy as np
 
 from fogpr_jax.sim import backends, scenes
 
-__all__ = ["EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
+__all__ = ["BACKENDS", "EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
            "sample_params"]
+
+# Physics backends of the flex scenes (MJX's JAX backend has no flex: MuJoCo C or MJX-Warp).
+BACKENDS = ("c", "warp")
 
 
 class EnvParams(NamedTuple):
@@ -417,8 +420,8 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
       max_speed: |qvel| above which a world counts as failed [m/s].
       max_worlds: Warp only: the largest vmapped batch (contacts are preallocated for it).
     """
-    if backend not in ("c", "warp"):
-        raise ValueError(f"backend must be 'c' or 'warp', got {backend!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     model, info, _ = scenes.build(config)
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
     physics0 = _settle(model, config.settle_time).astype(dtype)
