@@ -90,6 +90,8 @@ def run_case(task: str, method: str, overrides: list[str], seeds: list[int], ste
             steps_to_converge_median=float(np.median(conv)) if conv.size else None,
             lost_frac=float(np.mean(m["lost_frac"][sel])), stale_frac=float(np.mean(m["stale_frac"][sel])),
             track_rmse=float(np.mean(m["track_rmse"][sel])),
+            sigma_rbf_median=float(np.median(m["gp_sigma_rbf"][sel])) if "gp_sigma_rbf" in m else None,
+            sigma_n_median=float(np.median(m["gp_sigma_n"][sel])) if "gp_sigma_n" in m else None,
             rescues={k: int(np.sum(m[k][sel])) for k in COUNTERS},
             final_error=m["final_error"][sel].tolist(), wall_s_both_conditions=wall,
             overrides=list(overrides)))
