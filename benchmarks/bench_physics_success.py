@@ -54,6 +54,14 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
+def _finite_median(a, sel):
+    """Median of a[sel], or None when absent or not finite (models without the field)."""
+    if a is None:
+        return None
+    v = float(np.median(a[sel]))
+    return v if np.isfinite(v) else None
+
+
 def run_case(task: str, method: str, overrides: list[str], seeds: list[int], steps: int, robot: bool | None,
              offline_updates: int):
     cfg = config_lib.load_config(ROOT / "configs" / f"{task}.yaml")
@@ -90,8 +98,8 @@ def run_case(task: str, method: str, overrides: list[str], seeds: list[int], ste
             steps_to_converge_median=float(np.median(conv)) if conv.size else None,
             lost_frac=float(np.mean(m["lost_frac"][sel])), stale_frac=float(np.mean(m["stale_frac"][sel])),
             track_rmse=float(np.mean(m["track_rmse"][sel])),
-            sigma_rbf_median=float(np.median(m["gp_sigma_rbf"][sel])) if "gp_sigma_rbf" in m else None,
-            sigma_n_median=float(np.median(m["gp_sigma_n"][sel])) if "gp_sigma_n" in m else None,
+            sigma_rbf_median=_finite_median(m.get("gp_sigma_rbf"), sel),
+            sigma_n_median=_finite_median(m.get("gp_sigma_n"), sel),
             rescues={k: int(np.sum(m[k][sel])) for k in COUNTERS},
             final_error=m["final_error"][sel].tolist(), wall_s_both_conditions=wall,
             overrides=list(overrides)))
