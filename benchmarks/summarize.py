@@ -112,7 +112,8 @@ def physics():
     tab = {}
     for r in d["rows"]:
         tab.setdefault(r["task"], {})[(r["method"], r["condition"])] = r
-    methods = [k for k in ("fogpr", "linear", "offline") if any((k, "clean") in v for v in tab.values())]
+    methods = [k for k in ("fogpr", "fogpr_fixed", "linear", "offline")
+               if any((k, "clean") in v for v in tab.values())]
     head = ["task"] + [f"{k} {c}" for k in methods for c in ("clean", "noisy")]
     rows = []
     for task, v in tab.items():

@@ -21,6 +21,11 @@ model:
   # 1e-3 (the paper's) interpolates that noise and drifts off.
   sigma_n: 0.1
   capacity: 300
+  # sigma_rbf and sigma_n learned online from the stored points' evidence every 10 accepted
+  # updates (fogpr_jax.gp.hyper), starting from the values above: sigma_n then follows the
+  # sensing noise (peg-in-hole stretchable, 1 mm noise + 10 % dropout, seeds 1000-1015:
+  # 1/16 -> 9/16; clean 11/16 -> 12/16). Bounds: GPParams defaults.
+  hyper_every: 10
   # Normalised (NLMS) steps: bounded for 0 < rate < 2 at any feature size (fogpr_jax.gp.mean).
   mean_lr: 0.5
   # Linear baseline (model.kind: linear): the best single rate over the tasks, normalised.
