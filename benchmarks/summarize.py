@@ -121,7 +121,7 @@ def physics():
         for k in methods:
             for c in ("clean", "noisy"):
                 r = v.get((k, c))
-                cells.append("—" if r is None else f"{r['successes']}/{r['n']} ({r['ratio_median']:.2f})")
+                cells.append("—" if r is None else f"{r['successes']}/{r['n']} ({r['ratio_median']:.3f})")
         rows.append((task, *cells))
     resc = []
     for task, v in tab.items():
