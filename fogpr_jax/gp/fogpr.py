@@ -25,7 +25,8 @@ Prediction uses the current linear mean W (learned by optax on ½‖δp − W δ
 Guards: a non-finite δx/δp is skipped (state unchanged, ``n_skipped`` += 1). A non-positive or
 non-finite pivot (g_i), Schur complement s or det(C) skips the point (the GP part of the state
 is unchanged, ``n_guard`` += 1); :func:`refactor` rebuilds A⁻¹ from the stored points. A
-non-finite W step (plain SGD diverges once mean_lr·‖δx‖² > 2) is dropped and counted too.
+non-finite W step (the default normalised step cannot diverge for 0 < mean_lr < 2; a custom
+optax rule can) is dropped and counted too.
 
 Online hyperparameters (off by default): with ``params.hyper_every`` = K > 0, every K accepted
 updates take ``params.hyper_steps`` optax steps on the negative log marginal likelihood of the

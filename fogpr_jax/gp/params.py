@@ -17,8 +17,9 @@ class GPParams(NamedTuple):
       sigma_rbf: RBF length scale σ_RBF in k(a, b) = exp(-‖a-b‖² / (2 σ_RBF²)).
       sigma_n: observation-noise std σ_n; the Gram matrix is A = K + σ_n² I.
       capacity: effective capacity M (runtime, clipped to [1, max_capacity]) of FO-GPR.
-      mean_lr: learning rate of the linear mean m(δx) = W δx (scales the optax updates;
-        0 freezes W at zero, i.e. a zero-mean GP).
+      mean_lr: learning rate of the linear mean m(δx) = W δx (scales the optax updates of the
+        normalised step, stable for 0 < mean_lr < 2, see ``fogpr_jax.gp.mean``; 0 freezes W
+        at zero, i.e. a zero-mean GP).
       learn_until: offline GPR (``gp.offline``) stops learning after this many accepted
         updates; -1 = never stops.
       linear_lr: gain γ of the adaptive linear (Jacobian) baseline ``gp.linear``.
