@@ -164,7 +164,6 @@ def seed_keys(seeds: np.ndarray):
 
 def batch_sharding(devices: Sequence):
     """``NamedSharding`` splitting the leading (batch) axis over ``devices``."""
-    import jax
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     return NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
