@@ -13,13 +13,12 @@ from typing import Any, Mapping
 import jax
 import jax.numpy as jnp
 
+from fogpr_jax import config as config_lib
 from fogpr_jax import gp, rollout, sim
 from fogpr_jax.sweep import Task
 
 __all__ = ["DEFAULT_TOL", "build_env", "build_model", "build_rollout", "build_fn", "apply_numeric"]
 
-# Config section -> field of rollout.RolloutParams holding its numeric keys.
-_SECTION_FIELDS = {"model": "gp", "controller": "ctrl", "tracker": "tracker", "env": "env"}
 
 # Success tolerance on ||x - x_goal|| by feature kind, when the config leaves metrics.tol unset:
 # 5 mm for metric features (centroid, distances, point positions); the 135-bin histogram sums
@@ -109,7 +108,8 @@ def apply_numeric(cfg: Mapping[str, Any], params):
     ``cfg`` is a nested config (``config.load_config``); keys that are not fields of the
     section's params (structural keys such as ``model.kind``) are left out. Returns new params.
     """
-    for sec, field in _SECTION_FIELDS.items():
+    for sec, section in config_lib.SECTIONS.items():
+        field = section.params_field
         sub = getattr(params, field, None)
         if sub is None:
             continue
