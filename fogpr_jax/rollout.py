@@ -63,8 +63,9 @@ class Metrics(NamedTuple):
       track_rmse: RMS error of the tracked feedback points against the true ones [m].
       n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated: the controller's rescue
         counters (``fogpr_jax.control.ServoState``): steps with invalid features (zero command),
-        non-finite commands zeroed, queries shrunk by the trust region, pairs not learned
-        (command below ``min_learn_step``), commands cut to ``max_speed``.
+        non-finite commands zeroed, queries shrunk by the trust region, spans dropped unlearned
+        (``max_learn_span`` steps without ``min_learn_step`` of motion), commands cut to
+        ``max_speed``.
       gp_sigma_rbf, gp_sigma_n: the model's σ_RBF and σ_n at the end (learned online when
         ``model.hyper_every > 0``; NaN for models without them); gp_hyper_clamped: times an
         adapted value was clipped to its bounds.

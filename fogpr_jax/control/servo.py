@@ -57,8 +57,7 @@ import jax.numpy as jnp
 __all__ = ["ControlParams", "ServoParams", "ServoState", "Controller", "servo", "COUNTERS"]
 
 # The rescue counters of ServoState (reported per rollout in fogpr_jax.rollout.Metrics).
-_COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated")
-COUNTERS = _COUNTERS
+COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated")
 
 
 class ControlParams(NamedTuple):
@@ -124,7 +123,8 @@ class ServoState(NamedTuple):
       n_invalid: steps with invalid features (zero command, nothing learned).
       n_nonfinite: commands that came out non-finite and were zeroed.
       n_query_clipped: queries shrunk to ``max_query`` (trust region).
-      n_gated: pairs not learned because their command was below ``min_learn_step``.
+      n_gated: spans dropped unlearned: ``max_learn_span`` steps without ``min_learn_step`` of
+        motion.
       n_saturated: commands cut to ``max_speed``.
     """
 
@@ -205,7 +205,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             span=jnp.asarray(0, jnp.int32),
             t=jnp.asarray(0, jnp.int32),
             var=jnp.asarray(1.0, dtype),
-            **{k: jnp.asarray(0, jnp.int32) for k in _COUNTERS},
+            **{k: jnp.asarray(0, jnp.int32) for k in COUNTERS},
         )
 
     def _check(name, a, n):
