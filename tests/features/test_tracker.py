@@ -8,6 +8,18 @@ from fogpr_jax import features as F
 from fogpr_jax.features.tracker import TrackerParams, steady_state_std, tracker_init, tracker_step
 
 
+def _riccati_std(r, q):
+    """Steady-state posterior position std of the constant-velocity filter, iterated here in numpy."""
+    F, H = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[1.0, 0.0]])
+    Q = q**2 * np.array([[0.25, 0.5], [0.5, 1.0]])
+    P = np.eye(2)
+    for _ in range(5000):
+        Pp = F @ P @ F.T + Q
+        K = Pp @ H.T / (H @ Pp @ H.T + r**2)
+        P = (np.eye(2) - K @ H) @ Pp
+    return float(np.sqrt(P[0, 0]))
+
+
 def _run(params, pts, masks):
     def f(s, zm):
         s, est, fresh = tracker_step(s, params, *zm)
@@ -28,7 +40,8 @@ def test_tracker_error_on_a_noisy_random_acceleration_trajectory_matches_the_ric
     _, (est, fresh, _) = _run(params, jnp.asarray(z), jnp.ones((T, N), bool))
     err = np.asarray(est)[500:] - pos[500:]
     rmse = np.sqrt(np.mean(err**2))
-    expected = steady_state_std(r, q)
+    expected = _riccati_std(r, q)
+    np.testing.assert_allclose(steady_state_std(r, q), expected, rtol=1e-9)
     assert expected < 0.75 * r  # the filter does reduce the noise here
     assert abs(rmse - expected) < 0.05 * expected
     assert bool(np.asarray(fresh).all())
