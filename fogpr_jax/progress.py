@@ -1,6 +1,6 @@
 """A dependency-free text progress bar with rate and ETA.
 
-The ETA counts only work done in this session: items found already finished (a resumed sweep)
+The ETA counts only work done in this run: items found already finished (a resumed sweep)
 are shown but excluded from the rate, so a resume does not promise an absurdly short wait.
 
     ETA = (total - done) * elapsed / (done - initial)
@@ -47,7 +47,7 @@ class Progress:
         self._tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
 
     def eta(self) -> float | None:
-        """Seconds left, from this session's rate; ``None`` before any progress."""
+        """Seconds left, from this run's rate; ``None`` before any progress."""
         fresh = self.done - self.initial
         if fresh <= 0:
             return None if self.done < self.total else 0.0

@@ -1,4 +1,4 @@
-# Success rate and convergence time over sigma_RBF x eta for several capacities M (issue 6 study).
+# Success rate and convergence time over sigma_RBF x eta for several capacities M (the paper's parameter study).
 base: ../peg_in_hole_stretchable.yaml
 name: peg_in_hole_stretchable_grid
 output: {dir: results/peg_in_hole_stretchable_grid}

@@ -1,4 +1,4 @@
-# Success rate and convergence time over sigma_RBF x eta for several capacities M (issue 6 study).
+# Success rate and convergence time over sigma_RBF x eta for several capacities M (the paper's parameter study).
 base: ../rolled_towel.yaml
 name: rolled_towel_grid
 output: {dir: results/rolled_towel_grid}

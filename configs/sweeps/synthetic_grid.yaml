@@ -1,4 +1,4 @@
-# Success rate and convergence time over sigma_RBF x eta for several capacities M (issue 6 study).
+# Success rate and convergence time over sigma_RBF x eta for several capacities M (the paper's parameter study).
 base: ../synthetic.yaml
 name: synthetic_grid
 output: {dir: results/synthetic_grid}
