@@ -9,11 +9,32 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["setup", "enable_x64", "x64_enabled"]
+__all__ = ["setup", "enable_x64", "x64_enabled", "mjx_cpu_flag_supported"]
 
 # Without this flag XLA's CPU fusion emitters take minutes (or never return) on MJX's
 # deep kinematic chains; with it a 20-link chain kinematics call takes ~1.7 ms.
 _MJX_CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+# XLA aborts at backend start on a flag it does not know, and newer releases dropped this one
+# (jaxlib 0.11.2 rejects it; the pinned 0.9.2 needs it). FOGPR_MJX_CPU_FLAG=1/0 forces it on/off.
+_FLAG_MAX_JAXLIB = (0, 10)
+
+
+def _jaxlib_version() -> tuple[int, ...]:
+    from importlib import metadata
+
+    try:
+        v = metadata.version("jaxlib")
+    except metadata.PackageNotFoundError:
+        return (0,)
+    return tuple(int(p) for p in v.split(".")[:2] if p.isdigit())
+
+
+def mjx_cpu_flag_supported() -> bool:
+    """Whether :func:`setup` adds the MJX CPU flag: ``FOGPR_MJX_CPU_FLAG`` if set, else jaxlib < 0.10."""
+    forced = os.environ.get("FOGPR_MJX_CPU_FLAG")
+    if forced in ("0", "1"):
+        return forced == "1"
+    return _jaxlib_version() < _FLAG_MAX_JAXLIB
 
 
 def enable_x64(enable: bool = True) -> None:
@@ -34,10 +55,11 @@ def setup(x64: bool = True, mjx_cpu_flags: bool = True) -> None:
 
     Args:
       x64: enable float64 (the FO-GPR default precision).
-      mjx_cpu_flags: add ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS``. It only takes
-        effect if the JAX backend has not started yet.
+      mjx_cpu_flags: add ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS`` where this
+        jaxlib knows it (:func:`mjx_cpu_flag_supported`). It only takes effect if the JAX backend
+        has not started yet.
     """
-    if mjx_cpu_flags:
+    if mjx_cpu_flags and mjx_cpu_flag_supported():
         flags = os.environ.get("XLA_FLAGS", "")
         if "xla_cpu_use_fusion_emitters" not in flags:
             os.environ["XLA_FLAGS"] = (flags + " " + _MJX_CPU_FLAG).strip()

@@ -16,3 +16,23 @@ def test_importing_the_library_does_not_flip_x64():
     code = "import fogpr_jax, jax.numpy as jnp; print(jnp.zeros(()).dtype)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "float32"
+
+
+def test_mjx_cpu_flag_only_where_this_jaxlib_knows_it(monkeypatch):
+    from fogpr_jax import _runtime
+
+    # The pinned jaxlib (0.9.x) needs and knows the flag; 0.11 aborts on it at backend start.
+    monkeypatch.delenv("FOGPR_MJX_CPU_FLAG", raising=False)
+    monkeypatch.setattr(_runtime, "_jaxlib_version", lambda: (0, 9))
+    assert _runtime.mjx_cpu_flag_supported()
+    monkeypatch.setattr(_runtime, "_jaxlib_version", lambda: (0, 11))
+    assert not _runtime.mjx_cpu_flag_supported()
+    monkeypatch.setenv("XLA_FLAGS", "")
+    _runtime.setup(x64=True, mjx_cpu_flags=True)
+    assert "fusion_emitters" not in os.environ["XLA_FLAGS"]
+    # The override wins both ways.
+    monkeypatch.setenv("FOGPR_MJX_CPU_FLAG", "1")
+    assert _runtime.mjx_cpu_flag_supported()
+    monkeypatch.setattr(_runtime, "_jaxlib_version", lambda: (0, 9))
+    monkeypatch.setenv("FOGPR_MJX_CPU_FLAG", "0")
+    assert not _runtime.mjx_cpu_flag_supported()
