@@ -21,10 +21,13 @@ __all__ = ["DEFAULT_TOL", "build_env", "build_model", "build_rollout", "build_fn
 
 
 # Success tolerance on ||x - x_goal|| by feature kind, when the config leaves metrics.tol unset:
-# 5 mm for metric features (centroid, distances, point positions); the 135-bin histogram sums
-# to one, so 0.02 is a 2 % change of its mass.
+# the feature error of ~5 mm of gripper error on every task (benchmarks/calibrate_tolerance.py:
+# each gripper stopping 5 mm short of the scripted goal motion, median over seeds 0-15). Metric
+# features (centroids, distances, point positions): 5 mm (that offset gives 4-7 mm of them);
+# the towel's 135-bin histogram: 0.065 (that offset gives 0.065, p25-p75 0.053-0.097, of a
+# start-to-goal distance of ~1.5).
 DEFAULT_TOL = {"rolled_towel": 5e-3, "plastic_sheet": 5e-3, "peg_in_hole": 5e-3,
-               "towel_folding": 2e-2}
+               "towel_folding": 6.5e-2}
 
 
 def build_env(structural: Mapping[str, Any]):
