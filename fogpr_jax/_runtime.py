@@ -3,13 +3,48 @@
 The library never flips global JAX settings on import (STYLE.md, "Precision"). Entry points
 call :func:`setup` once, before any JAX computation, to get float64 (FO-GPR needs it: σ_n² =
 1e-6 is below float32's resolution of the unit diagonal) and the XLA CPU flag that MJX needs.
+
+It also holds the process's cancel request: XLA cannot stop a running computation from outside,
+so host callbacks (the MuJoCo C physics step, once per control step) call :func:`check_cancel`,
+which raises :class:`Cancelled` once :func:`request_cancel` was called; the computation then
+ends with an error within one control step. The sweep runner requests it on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 
-__all__ = ["setup", "enable_x64", "x64_enabled"]
+__all__ = ["setup", "enable_x64", "x64_enabled", "Cancelled", "CANCEL_MARK", "request_cancel",
+           "clear_cancel", "cancel_requested", "check_cancel"]
+
+# In the message of Cancelled: XLA wraps a callback's exception in its own error, whose text
+# keeps this mark, so a caller can tell a requested cancel from a real failure.
+CANCEL_MARK = "fogpr_jax: computation cancelled on request"
+_CANCEL = threading.Event()
+
+
+class Cancelled(Exception):
+    """Raised in a host callback after :func:`request_cancel` (e.g. Ctrl-C during a sweep)."""
+
+
+def request_cancel() -> None:
+    """Ask running computations to stop at their next host callback."""
+    _CANCEL.set()
+
+
+def clear_cancel() -> None:
+    _CANCEL.clear()
+
+
+def cancel_requested() -> bool:
+    return _CANCEL.is_set()
+
+
+def check_cancel() -> None:
+    """Raise :class:`Cancelled` if a cancel was requested (call it first in host callbacks)."""
+    if _CANCEL.is_set():
+        raise Cancelled(CANCEL_MARK)
 
 # Without this flag XLA's CPU fusion emitters take minutes (or never return) on MJX's
 # deep kinematic chains; with it a 20-link chain kinematics call takes ~1.7 ms.

@@ -14,13 +14,26 @@ same seed share their random stream (common random numbers, fair comparisons).
 
 With ``distributed.enabled`` each process of a ``jax.distributed`` job runs the chunks
 ``j % process_count == process_index`` on its own devices into a shared results directory.
+
+Ctrl-C (SIGINT, in the main thread) stops a sweep promptly and loses nothing finished: each
+chunk is computed in a worker thread while the main thread waits, so the signal is seen at once
+(Python runs signal handlers only in the main thread, and only between bytecodes; a thread
+blocked in XLA would see it when the chunk ends). The first Ctrl-C asks the chunk in flight to
+cancel (host callbacks raise, see :func:`fogpr_jax._runtime.check_cancel`: the MuJoCo C physics
+ends within one control step; a chunk without callbacks, or still compiling, runs to its end and
+is then written), writes every chunk that finished, and raises :class:`SweepInterrupted`. A
+second Ctrl-C raises it at once, leaving the chunk in flight to a daemon thread.
 """
 
 from __future__ import annotations
 
+import atexit
 import datetime as _dt
+import logging
 import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple, Sequence, TextIO
@@ -29,6 +42,7 @@ import numpy as np
 import pyarrow as pa
 import yaml
 
+from fogpr_jax import _runtime
 from fogpr_jax import config as _config
 from fogpr_jax import results as _results
 from fogpr_jax.config import SweepSpec
@@ -37,6 +51,7 @@ from fogpr_jax.progress import Progress
 __all__ = [
     "Task",
     "SweepError",
+    "SweepInterrupted",
     "SweepResult",
     "Combo",
     "plan_sweep",
@@ -72,6 +87,22 @@ class SweepResult(NamedTuple):
     chunks_skipped: int
     rows_written: int
     n_devices: int
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped the sweep; every chunk that finished is on disk (resume to finish).
+
+    Attributes:
+      result: what was done (:class:`SweepResult`; ``chunks_run`` counts chunks written now).
+      chunks_left: chunks of this process still to compute.
+      abandoned: a second Ctrl-C left the chunk in flight running in a daemon thread (it is
+        not written); a process should then end with ``os._exit`` rather than wait for it.
+    """
+
+    def __init__(self, result: SweepResult, chunks_left: int, abandoned: bool = False):
+        super().__init__(f"sweep interrupted: {result.chunks_run + result.chunks_skipped} chunks "
+                         f"done, {chunks_left} left in {result.out_dir}")
+        self.result, self.chunks_left, self.abandoned = result, chunks_left, abandoned
 
 
 class Combo(NamedTuple):
@@ -220,17 +251,18 @@ def _prepare_out_dir(out_dir: Path, spec: SweepSpec, combos: list[Combo], resume
             time.sleep(0.2)
         old = _results.load_manifest(out_dir)
         if old.get("fingerprint") != spec.fingerprint():
-            raise SweepError(f"{out_dir} holds results of a different config; choose another --out")
+            raise SweepError(_different_config_text(out_dir, old.get("fingerprint"),
+                                                    spec.fingerprint()))
         return
     if manifest_path.is_file():
         old = _results.load_manifest(out_dir)
         if old.get("fingerprint") != spec.fingerprint():
-            raise SweepError(f"{out_dir} holds results of a different config (fingerprint "
-                             f"{old.get('fingerprint')} != {spec.fingerprint()}); choose another "
-                             "output directory (--out) or delete it")
+            raise SweepError(_different_config_text(out_dir, old.get("fingerprint"),
+                                                    spec.fingerprint()))
         if not resume:
             raise SweepError(f"{out_dir} already holds results of this config; pass resume=True "
-                             "(`fogpr sweep --resume`) to finish it, or choose another --out")
+                             "(`fogpr sweep CONFIG --out DIR --resume`) to finish it, or choose "
+                             "another --out")
         if not (out_dir / "config.yaml").is_file():  # killed between the two writes
             _write_config_yaml(out_dir, spec)
         return
@@ -260,6 +292,18 @@ def _prepare_out_dir(out_dir: Path, spec: SweepSpec, combos: list[Combo], resume
     _write_config_yaml(out_dir, spec)
 
 
+def _different_config_text(out_dir: Path, theirs: str | None, ours: str) -> str:
+    import shlex
+
+    d = shlex.quote(str(out_dir))
+    cfg = shlex.quote(str(out_dir / "config.yaml"))
+    fresh = shlex.quote(f"{str(out_dir).rstrip('/')}-{ours}")
+    return (f"{out_dir} holds results of a different config (fingerprint {theirs}, this config "
+            f"{ours}); its results are kept. To run this config, pass a new directory, e.g. "
+            f"--out {fresh}. To finish the sweep it holds, resume it with its own saved config: "
+            f"fogpr sweep {cfg} --out {d} --resume")
+
+
 def _write_config_yaml(out_dir: Path, spec: SweepSpec) -> None:
     _results.atomic_write_bytes(out_dir / "config.yaml",
                                 yaml.safe_dump(_plain(spec.source), sort_keys=False).encode())
@@ -286,6 +330,94 @@ def _clean_tmp(out_dir: Path, combo: int, mine: set[int]) -> None:
             p.unlink(missing_ok=True)
 
 
+class _Interrupts:
+    """SIGINT while a sweep runs: counted, never raised by the first one (so never lost inside
+    library code); the second raises KeyboardInterrupt. Only in the main thread."""
+
+    def __init__(self):
+        self.count = 0
+        self._prev = None
+        self._installed = False
+
+    def _handler(self, signum, frame):
+        self.count += 1
+        if self.count >= 2:
+            raise KeyboardInterrupt
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._prev = signal.getsignal(signal.SIGINT)
+            signal.signal(signal.SIGINT, self._handler)
+            self._installed = True
+        return self
+
+    def __exit__(self, *exc):
+        if self._installed:
+            signal.signal(signal.SIGINT, self._prev if self._prev is not None else signal.SIG_DFL)
+        return False
+
+
+class _QuietCancel(logging.Filter):
+    """Drop jax's 'pure_callback failed' log of a requested cancel (it is not an error)."""
+
+    def filter(self, record):
+        exc = record.exc_info[1] if record.exc_info else None
+        return not isinstance(exc, _runtime.Cancelled)
+
+
+_ABANDONED: list[threading.Thread] = []
+
+
+@atexit.register
+def _join_abandoned() -> None:
+    # A daemon thread still inside XLA when the interpreter finalises aborts the process; let it
+    # end first (the cancel request stays set, so callback tasks end within a control step).
+    for th in _ABANDONED:
+        th.join()
+
+
+class _Abandon(Exception):
+    pass
+
+
+def _compute(fn: Callable[[], Any], stop: _Interrupts, say: Callable[[str], None]):
+    """``fn()`` in a worker thread; returns its value, or ``None`` if it was cancelled.
+
+    Raises:
+      _Abandon on a second Ctrl-C (the worker is left running); whatever ``fn`` raised.
+    """
+    box: dict[str, Any] = {}
+
+    def work():
+        try:
+            box["out"] = fn()
+        except BaseException as e:  # handed to the main thread
+            box["err"] = e
+
+    th = threading.Thread(target=work, name="fogpr-sweep-chunk", daemon=True)
+    th.start()
+    cancelled = False
+    try:
+        while th.is_alive():
+            th.join(0.05)
+            if stop.count and not cancelled:
+                cancelled = True
+                _runtime.request_cancel()
+                say("fogpr: Ctrl-C: stopping; finished chunks are kept, the chunk in flight is "
+                    "cancelled (a task without host callbacks finishes it and keeps it). "
+                    "Ctrl-C again to quit at once.")
+    except KeyboardInterrupt:
+        _runtime.request_cancel()
+        _ABANDONED.append(th)
+        raise _Abandon from None
+    if "err" in box:
+        err = box["err"]
+        if cancelled and (isinstance(err, _runtime.Cancelled) or _runtime.CANCEL_MARK in str(err)):
+            return None
+        raise err
+    return box["out"]
+
+
 def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
               out_dir: str | Path | None = None, *, resume: bool = False,
               devices: Sequence | None = None, progress: bool = True,
@@ -306,8 +438,28 @@ def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
       :class:`SweepResult` (chunks computed now / found done, rows written, devices used).
     Raises:
       ConfigError for a bad config and SweepError for an unsuitable ``out_dir``, both before
-      anything is written.
+      anything is written. :class:`SweepInterrupted` (a ``KeyboardInterrupt``) after Ctrl-C,
+      with every finished chunk written (see the module docstring).
     """
+    cb_log = logging.getLogger("jax._src.callback")
+    quiet = _QuietCancel()
+    cb_log.addFilter(quiet)
+    for th in list(_ABANDONED):  # a chunk left by an earlier interrupted sweep
+        th.join()
+        _ABANDONED.remove(th)
+    _runtime.clear_cancel()
+    try:
+        with _Interrupts() as stop:
+            return _run(cfg, build_fn, out_dir, resume, devices, progress, stream, process_index,
+                        process_count, stop)
+    finally:
+        cb_log.removeFilter(quiet)
+        if not _ABANDONED:
+            _runtime.clear_cancel()
+
+
+def _run(cfg, build_fn, out_dir, resume, devices, progress, stream, process_index, process_count,
+         stop: _Interrupts) -> SweepResult:
     import jax
 
     spec, combos = plan_sweep(cfg, build_fn)
@@ -320,6 +472,9 @@ def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
         raise ValueError(f"process_index must be in [0, {process_count}), got {process_index}")
     devices = list(devices) if devices is not None else jax.local_devices()
     n_dev = len(devices)
+    if stop.count:  # Ctrl-C while the tasks were built: stop before writing anything
+        raise SweepInterrupted(SweepResult(out_dir, 0, 0, 0, n_dev),
+                               sum(c.n_chunks for c in combos))
     _prepare_out_dir(out_dir, spec, combos, resume, process_index == 0, devices)
 
     # Global chunk order (combo, chunk); process p takes every process_count-th one.
@@ -339,7 +494,21 @@ def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
     padded = math.ceil(spec.chunk_size / n_dev) * n_dev
     sharding = batch_sharding(devices)
     rows = 0
+    written = 0
+
+    def say(text):
+        if stream is not None:
+            stream.write(("\n" if bar._tty else "") + text + "\n")
+            stream.flush()
+
+    def interrupted(abandoned=False):
+        bar.close()
+        res = SweepResult(out_dir, written, len(mine) - len(todo), rows, n_dev)
+        return SweepInterrupted(res, len(todo) - written, abandoned)
+
     for c, k in todo:
+        if stop.count:
+            raise interrupted()
         start = k * spec.chunk_size
         n = n_rows(c, k)
         items = np.arange(start, start + n, dtype=np.int64)
@@ -349,7 +518,12 @@ def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
         batch = params_batch(spec, c.task.default_params, values, padded)
         batch = jax.device_put(batch, sharding)
         keys = jax.device_put(seed_keys(values["seed"]), sharding)
-        out = jax.device_get(c.task.run(batch, keys))  # Task.run is jitted by its builder
+        try:  # Task.run is jitted by its builder
+            out = _compute(lambda: jax.device_get(c.task.run(batch, keys)), stop, say)
+        except _Abandon:
+            raise interrupted(abandoned=True) from None
+        if out is None:  # cancelled by Ctrl-C
+            raise interrupted()
         if hasattr(out, "_asdict"):  # a NamedTuple of metrics
             out = out._asdict()
         if not isinstance(out, Mapping):
@@ -365,6 +539,9 @@ def run_sweep(cfg: Mapping | SweepSpec, build_fn: Callable[[dict], Task],
         table = _chunk_table(spec, c, items, {kk: v[:n] for kk, v in values.items()}, metrics)
         _results.write_table_atomic(_results.chunk_path(out_dir, c.index, k), table)
         rows += n
+        written += 1
         bar.update(n)
+    if stop.count:  # Ctrl-C during the last chunk: it is written, but the user asked to stop
+        raise interrupted()
     bar.close()
     return SweepResult(out_dir, len(todo), len(mine) - len(todo), rows, n_dev)

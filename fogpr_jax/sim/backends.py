@@ -31,6 +31,8 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
+from fogpr_jax import _runtime
+
 __all__ = [
     "Material",
     "StateLayout",
@@ -174,6 +176,7 @@ def c_physics_step(pool: CRollout, physics: jax.Array, ctrl: jax.Array, mat: jax
     """
 
     def host(phys, ctl, mt):
+        _runtime.check_cancel()  # Ctrl-C in a sweep: end the computation at this control step
         phys = np.asarray(phys)
         lead = phys.shape[:-1]
         B = int(math.prod(lead))
