@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fogpr_jax.gp.params import GPParams
+from fogpr_jax.gp.params import GPParams, validate
 
-__all__ = ["Model", "update_predict"]
+__all__ = ["Model", "update_predict", "count_outcome"]
 
 
 class Model(NamedTuple):
@@ -32,6 +33,9 @@ class Model(NamedTuple):
     # ``update`` then ``predict`` at dx_q with fewer passes over the state (FO-GPR). None: use
     # the two calls (``fogpr_jax.gp.update_predict`` does either).
     update_predict: Callable | None = None
+    # ``check(params) -> params``: refuse concrete values this model cannot use (ValueError
+    # naming the field); the model's functions call it when called from Python.
+    check: Callable | None = None
 
 
 def update_predict(model: Model, state, params: GPParams, dx, dp, dx_q):
@@ -80,13 +84,59 @@ def check_vector(name: str, x, n: int, dtype, what: str) -> jax.Array:
     return x.astype(dtype)
 
 
-def check_params(params) -> GPParams:
+def check_params(params, *, max_capacity: int | None = None, kernel: bool = True,
+                 hyper: bool = False) -> GPParams:
+    """Type check, then :func:`~fogpr_jax.gp.params.validate` of the concrete fields."""
     if not isinstance(params, GPParams):
         raise TypeError(
             f"params must be a fogpr_jax.gp.GPParams, got {type(params).__name__}; build it with "
             f"gp.GPParams(sigma_rbf=..., sigma_n=...)"
         )
-    return params
+    return validate(params, max_capacity=max_capacity, kernel=kernel, hyper=hyper)
+
+
+def checked(fn: Callable, check: Callable[[Any], Any], argnum: int = 1) -> Callable:
+    """``jax.jit(fn)`` behind a Python check of its ``params`` argument (position ``argnum``).
+
+    The check sees concrete values only when called from Python; inside an outer ``jit`` or
+    ``vmap`` it sees tracers and skips them. The last params object that passed is
+    remembered, so a loop that reuses one params object pays for the check once.
+    """
+    jitted = jax.jit(fn)
+    last = [None]
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        params = args[argnum] if len(args) > argnum else kwargs.get("params")
+        if params is not last[0]:
+            check(params)
+            if isinstance(params, tuple) and not any(isinstance(v, jax.core.Tracer) for v in params):
+                last[0] = params
+        return jitted(*args, **kwargs)
+
+    call.jitted = jitted
+    return call
+
+
+def count_outcome(state, ok_in, *failed) -> dict:
+    """Every model's counters after one observation: ``n_updates``, ``n_skipped``, ``n_guard``.
+
+    Args:
+      state: the model state before the step (has the three counters).
+      ok_in: the observation was finite (accepted: ``n_updates`` += 1; else ``n_skipped`` += 1).
+      *failed: guard flags (True = that safeguard refused its part of the step); each one
+        adds 1 to ``n_guard`` when the observation was accepted.
+
+    Returns:
+      a dict of the three new counters (int32), for ``state._replace(**...)``.
+    """
+    one = jnp.ones((), jnp.int32)
+    n_guard = state.n_guard
+    for bad in failed:
+        n_guard = n_guard + jnp.where(ok_in & bad, one, 0)
+    return dict(n_updates=state.n_updates + jnp.where(ok_in, one, 0),
+                n_skipped=state.n_skipped + jnp.where(ok_in, 0, one),
+                n_guard=n_guard)
 
 
 def finite_pair(dx: jax.Array, dp: jax.Array):

@@ -7,7 +7,9 @@ the same online linear mean as FO-GPR (``params.mean_lr = 0`` gives a zero-mean 
            v = 1 - k_*^T A^{-1} k_* .
 
 ``params.capacity`` is ignored (N is static). A failed factorisation (non-finite L) skips the
-point and counts ``n_guard``.
+point and counts ``n_guard``. Called from Python, the functions refuse σ_RBF ≤ 0 and σ_n < 0
+(:meth:`GPParams.check`); inside ``jit`` σ_RBF ≤ 0 is raised to a tiny positive number and
+counted in ``n_clamped``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ __all__ = ["ExactGPState", "standard_gpr", "gram"]
 
 class ExactGPState(NamedTuple):
     """X (N, d), Y (N, p), mask (N,), L (N, N) Cholesky factor of A on active slots (identity on
-    empty ones), W (p, d), opt_state, count, n_updates, n_skipped, n_guard."""
+    empty ones), W (p, d), opt_state, count, n_updates, n_skipped, n_guard, n_clamped (updates
+    with a traced σ_RBF ≤ 0, raised to a tiny positive number)."""
 
     X: jax.Array
     Y: jax.Array
@@ -41,6 +44,14 @@ class ExactGPState(NamedTuple):
     n_updates: jax.Array
     n_skipped: jax.Array
     n_guard: jax.Array
+    n_clamped: jax.Array
+
+
+def _sigma_rbf(params, dtype):
+    """(σ_RBF raised to a tiny positive number, whether it had to be)."""
+    sig = jnp.asarray(params.sigma_rbf, dtype)
+    tiny = 1e3 * jnp.finfo(dtype).tiny ** 0.5
+    return jnp.where(sig < tiny, tiny, sig), sig < tiny
 
 
 def gram(X, mask, sigma_rbf, sigma_n):
@@ -70,7 +81,7 @@ def standard_gpr(
       dtype: float64 (default) or float32.
 
     Returns:
-      ``Model(init, update, predict, dim_x, dim_y, "standard_gpr", dtype)``.
+      ``Model(init, update, predict, dim_x, dim_y, "standard_gpr", dtype, check=...)``.
     """
     N = _common.check_int("max_points", max_points)
     dim_x = _common.check_int("dim_x", dim_x)
@@ -78,17 +89,20 @@ def standard_gpr(
     dt = _common.resolve_dtype(dtype)
     opt = default_mean_optimizer() if optimizer is None else optimizer
 
+    def check(params):
+        return _common.check_params(params)
+
     def init(params: GPParams) -> ExactGPState:
-        _common.check_params(params)
+        check(params)
         W, opt_state = mean_init(opt, dim_x, dim_y, dt)
         z = jnp.zeros((), jnp.int32)
         return ExactGPState(
             jnp.zeros((N, dim_x), dt), jnp.zeros((N, dim_y), dt), jnp.zeros((N,), bool),
-            jnp.eye(N, dtype=dt), W, opt_state, z, z, z, z,
+            jnp.eye(N, dtype=dt), W, opt_state, z, z, z, z, z,
         )
 
     def update(state: ExactGPState, params: GPParams, dx, dp) -> ExactGPState:
-        _common.check_params(params)
+        check(params)
         dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
@@ -98,27 +112,24 @@ def standard_gpr(
         X = jnp.where(at_i[:, None], dx[None, :], state.X)
         Y = jnp.where(at_i[:, None], dp[None, :], state.Y)
         mask = state.mask | at_i
-        A = gram(X, mask, jnp.asarray(params.sigma_rbf, dt), jnp.asarray(params.sigma_n, dt))
+        sig_rbf, clamped = _sigma_rbf(params, dt)
+        A = gram(X, mask, sig_rbf, jnp.asarray(params.sigma_n, dt))
         L = jnp.linalg.cholesky(A)
         ok_l = jnp.all(jnp.isfinite(L))
         ok = ok_in & ok_l
-        one = jnp.ones((), jnp.int32)
         new = (X, Y, mask, L, jnp.minimum(state.count + 1, N).astype(jnp.int32))
         old = (state.X, state.Y, state.mask, state.L, state.count)
         X, Y, mask, L, count = _common.select_tree(ok, new, old)
         W, opt_state = _common.select_tree(ok_in, (W, opt_state), (state.W, state.opt_state))
-        return ExactGPState(
-            X, Y, mask, L, W, opt_state, count,
-            state.n_updates + jnp.where(ok_in, one, 0),
-            state.n_skipped + jnp.where(ok_in, 0, one),
-            state.n_guard + jnp.where(ok_in & ~ok_l, one, 0),
-        )
+        return ExactGPState(X, Y, mask, L, W, opt_state, count,
+                            **_common.count_outcome(state, ok_in, ~ok_l),
+                            n_clamped=state.n_clamped + clamped.astype(jnp.int32))
 
     def predict(state: ExactGPState, params: GPParams, dx_q):
         """Posterior mean (p,) and latent variance () at δx_q (d,)."""
-        _common.check_params(params)
+        check(params)
         dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
-        sig = jnp.asarray(params.sigma_rbf, dt)
+        sig, _ = _sigma_rbf(params, dt)
         k_star = jnp.where(state.mask, rbf_vector(state.X, dx_q, sig), 0)
         resid = jnp.where(state.mask[:, None], state.Y - state.X @ state.W.T, 0)
         v = jax.scipy.linalg.cho_solve((state.L, True), k_star)
@@ -126,4 +137,5 @@ def standard_gpr(
         var = jnp.maximum(1 - jnp.dot(k_star, v), 0)
         return mean, var
 
-    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "standard_gpr", dt)
+    return Model(_common.checked(init, check, argnum=0), _common.checked(update, check),
+                 _common.checked(predict, check), dim_x, dim_y, "standard_gpr", dt, check=check)

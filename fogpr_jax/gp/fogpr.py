@@ -1,32 +1,45 @@
 r"""Fast Online GP Regression (FO-GPR, Hu, Sun & Pan, RA-L 2018, §IV).
 
-The model keeps at most M points and the inverse Gram matrix A⁻¹ of A = K + σ_n² I
-(K_ij = k(x_i, x_j), RBF kernel) in fixed-size slots; empty slots have zero rows/columns in
-``A_inv`` and ``mask = False``. Each update costs O(M²):
+The model keeps at most M points and the inverse Gram matrix A⁻¹ (``A_inv``) of
+A = K + σ_n² I (K_ij = k(x_i, x_j), RBF kernel) in fixed-size slots; empty slots have zero rows
+and columns in ``A_inv`` and ``mask = False``. One update costs O(M²) and is written as named
+steps (the labels are those of ``docs/notation.md``):
 
-- growth (fewer than M points), block/Helmert–Wolf formula, written in slot form:
-  with b = k(X, δx), u = A⁻¹ b, s = 1 + σ_n² − bᵀu (Schur complement) and z = u − e_i,
+- **[slot]** the point goes to the next free slot i, or, once ``capacity`` points are stored,
+  to the slot of the forgotten point i* (:mod:`fogpr_jax.gp.forgetting`).
+- **[grow]** (fewer than M points) the block (Helmert–Wolf) formula in slot form: with
+  b = k(X, δx), u = A⁻¹ b, s = 1 + σ_n² − bᵀu (Schur complement) and z = u − e_i,
   A⁻¹ ← A⁻¹ + z zᵀ / s.
-- replacement (full): forget i* (see :mod:`fogpr_jax.gp.forgetting`) and put δx in its slot.
-  ``replacement="stable"`` (default) removes i* by a Schur-complement downdate
-  A⁻¹ ← A⁻¹ − g gᵀ / g_i (g = A⁻¹ e_i) and then grows into the freed slot, fused in one pass:
-  A⁻¹ ← A⁻¹ − g gᵀ / g_i + z zᵀ / s with u = A⁻¹ b − g (gᵀb) / g_i.
-  ``replacement="rank2"`` is the paper's Sherman–Morrison rank-2 update of the changed row and
-  column, A⁻¹ ← A⁻¹ − [g h] C⁻¹ [g h]ᵀ, h = A⁻¹ d, d = (new − old column),
+- **[stable]** (full, ``replacement="stable"``, default; :func:`_stable_replacement`) remove
+  i* by the Schur-complement downdate A⁻¹ ← A⁻¹ − g gᵀ / g_i (g = A⁻¹ e_i), then grow into the
+  freed slot, fused into one rank-2 pass: A⁻¹ ← A⁻¹ − g gᵀ / g_i + z zᵀ / s with
+  u = A⁻¹ b − g (gᵀb) / g_i.
+- **[rank2]** (full, ``replacement="rank2"``; :func:`_rank2_replacement`) the paper's
+  Sherman–Morrison rank-2 update of the changed row and column,
+  A⁻¹ ← A⁻¹ − [g h] C⁻¹ [g h]ᵀ, h = A⁻¹ d, d = (new − old column),
   C = [[g_i, 1 + gᵀd], [1 + dᵀg, dᵀh]]. It loses digits when the 2×2 det(C) cancels, which is
-  the usual case because the forgotten point is the most redundant one (see the drift table in
-  benchmarks/results/gp.json).
+  the usual case because the forgotten point is the most redundant one (drift table in
+  benchmarks/results/gp.json; ``tests/gp/test_fogpr.py`` bounds it).
+- **[predict]** with the current linear mean W (learned by optax on ½‖δp − W δx‖²):
 
-Prediction uses the current linear mean W (learned by optax on ½‖δp − W δx‖²):
+  .. math::  \mu(δx_*) = W δx_* + k_*^T A^{-1} (Y - X W^T), \quad
+             v(δx_*) = 1 - k_*^T A^{-1} k_*  \;(\text{latent variance, no } σ_n^2, \ge 0).
 
-.. math::  \mu(δx_*) = W δx_* + k_*^T A^{-1} (Y - X W^T), \quad
-           v(δx_*) = 1 - k_*^T A^{-1} k_*  \;(\text{latent variance, no } σ_n^2, \ge 0).
+- **[fused]** ``update_predict`` predicts at δx_* from the reads of A⁻¹ made before the
+  update, A⁻¹_new k_* = A⁻¹ k_o + Σ l (rᵀk_o) + κ (A⁻¹ e_i + Σ l r_i) (:func:`_fused_prediction`):
+  two reads and one read-write pass over (M, M) per step instead of three reads and one.
 
 Guards: a non-finite δx/δp is skipped (state unchanged, ``n_skipped`` += 1). A non-positive or
 non-finite pivot (g_i), Schur complement s or det(C) skips the point (the GP part of the state
 is unchanged, ``n_guard`` += 1); :func:`refactor` rebuilds A⁻¹ from the stored points. A
 non-finite W step (the default normalised step cannot diverge for 0 < mean_lr < 2; a custom
 optax rule can) is dropped and counted too.
+
+Params: called from Python, ``init``/``update``/``predict``/``update_predict`` refuse concrete
+values out of range (:meth:`GPParams.check`: capacity in [1, max_capacity], σ_RBF > 0,
+bounds min ≤ max, ...). Inside ``jit`` the values are traced: ``capacity`` is clipped into
+[1, max_capacity] and σ_RBF ≤ 0 is raised to a tiny positive number, and each update that
+needed either counts in ``state.n_clamped``.
 
 Online hyperparameters (off by default): with ``params.hyper_every`` = K > 0, every K accepted
 updates take ``params.hyper_steps`` optax steps on the negative log marginal likelihood of the
@@ -73,6 +86,8 @@ class FOGPRState(NamedTuple):
       sigma_rbf, sigma_n: () hyperparameters learned online (``params.hyper_every`` > 0; used
         instead of params' then), initialised from params.
       n_hyper: adaptations run.  n_hyper_clamped: hyperparameter steps clipped to a bound.
+      n_clamped: updates whose traced params were out of range: ``capacity`` outside
+        [1, max_capacity] (clipped into it) or σ_RBF ≤ 0 (raised to a tiny positive number).
     """
 
     X: jax.Array
@@ -91,6 +106,7 @@ class FOGPRState(NamedTuple):
     sigma_n: jax.Array
     n_hyper: jax.Array
     n_hyper_clamped: jax.Array
+    n_clamped: jax.Array
 
 
 def _tiny(dtype):
@@ -151,7 +167,10 @@ def fogpr(
         at each adaptation. Used only while ``params.hyper_every`` > 0.
 
     Returns:
-      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict)``.
+      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict, check)``. Called
+      from Python, each function first checks the params' concrete values
+      (:meth:`GPParams.check` with this ``max_capacity``); traced values are clamped instead
+      (see the module docstring).
     """
     M = _common.check_int("max_capacity", max_capacity)
     dim_x = _common.check_int("dim_x", dim_x)
@@ -165,8 +184,10 @@ def fogpr(
     rank2 = replacement == "rank2"
     slots = np.arange(M)
 
+    def check(params):
+        return _common.check_params(params, max_capacity=M, hyper=True)
+
     def init(params: GPParams) -> FOGPRState:
-        _common.check_params(params)
         W, opt_state = mean_init(opt, dim_x, dim_y, dt)
         z32 = jnp.zeros((), jnp.int32)
         return FOGPRState(
@@ -186,25 +207,25 @@ def fogpr(
             sigma_n=jnp.asarray(params.sigma_n, dt),
             n_hyper=z32,
             n_hyper_clamped=z32,
+            n_clamped=z32,
         )
 
-    def core(state: FOGPRState, params: GPParams, dx, dp, dx_q=None):
-        # One update; with dx_q also the prediction of the updated state at dx_q, from the same
-        # read of A_inv: A_new k = A k_o + Σ l (rᵀk_o) + κ (A e_i + Σ l r_i), where k = k_o + κ e_i
-        # (k_o: the query's kernel column on the slots that stay). A separate predict would read
-        # A_new again: 4 passes over (M, M) instead of 3 (benchmarks/NOTES_gpu.md).
-        _common.check_params(params)
+    def step(state: FOGPRState, params: GPParams, dx, dp, dx_q=None):
+        """One update; with ``dx_q`` also the prediction of the updated state at ``dx_q``."""
+        check(params)
         dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
         fused = dx_q is not None
         if fused:
             dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
-        sig_rbf, sig_n = _sigmas(state, params)
+        sig_rbf, sig_n, sig_clamped = _sigmas(state, params, with_flag=True)
         c = 1 + sig_n**2
-        cap = jnp.clip(jnp.asarray(params.capacity, jnp.int32), 1, M)
+        cap_in = jnp.asarray(params.capacity, jnp.int32)
+        cap = jnp.clip(cap_in, 1, M)
         tiny = _tiny(dt)
 
+        # Which slot the point goes to: the next free one, or the forgotten i* once full.
         full = state.count >= cap
         i = jnp.where(full, forget(state, params), state.count).astype(jnp.int32)
         at_i = jnp.asarray(slots) == i
@@ -215,77 +236,42 @@ def fogpr(
         b = jnp.where(others, rbf_vector(state.X, dx, sig_rbf), 0)
         # Old column of K at slot i (zero while growing): for row sums and the rank-2 form.
         k_old = jnp.where(others & full, rbf_vector(state.X, state.X[i], sig_rbf), 0)
-        A = state.A_inv
+        A_inv = state.A_inv
         d = b - k_old  # new minus old column of A at slot i (rank-2 form); b while growing
         live = state.count >= 0
         rhs = d if rank2 else b
         if fused:
+            # The query's kernel column on the slots that stay, read with rhs in one pass.
             k_o = jnp.where(others, rbf_vector(state.X, dx_q, sig_rbf), 0)
-            AV = _matvec2(A, jnp.stack([rhs, k_o], axis=1))  # the one read of A before the update
-            Ai, Av, Ak = _materialize(live, A[i], AV[:, 0], AV[:, 1])
-            g = Ai * full
+            AV = _matvec2(A_inv, jnp.stack([rhs, k_o], axis=1))  # the one read of A_inv
+            A_inv_i, A_inv_v, A_inv_k = _materialize(live, A_inv[i], AV[:, 0], AV[:, 1])
+            g = A_inv_i * full
         else:
-            Av = A @ rhs  # the one read of A before the update pass
-            g, Av = _materialize(live, A[i] * full, Av)  # g = A⁻¹ e_i (a row: A⁻¹ is symmetric)
+            A_inv_v = A_inv @ rhs  # the one read of A_inv before the update pass
+            g, A_inv_v = _materialize(live, A_inv[i] * full, A_inv_v)  # g = A⁻¹ e_i (a row: symmetric)
         r = g[i]
         r_ok = jnp.isfinite(r) & (r > tiny)
         r_safe = jnp.where(full & r_ok, r, 1)
 
-        if not rank2:
-            u = Av - g * (jnp.dot(g, b) / r_safe)
-            u = jnp.where(at_i, 0, u)
-            s = c - jnp.dot(b, u)
-            ok_g = jnp.isfinite(s) & (s > tiny) & (r_ok | ~full)
-            ok = ok_in & ok_g
-            z = jnp.where(at_i, -1, u)
-            a1 = jnp.where(ok & full, -1 / r_safe, 0)
-            a2 = jnp.where(ok, 1 / jnp.where(ok, s, 1), 0)
-            pairs = ((a1 * g, g), (a2 * z, z))
+        if rank2:
+            pairs, ok_g = _rank2_replacement(g, A_inv_v, b, d, at_i, full, r, c, tiny, ok_in)
         else:
-            # Growth: block formula (a2 z zᵀ). Full: rank-2 replacement with d = b − k_old.
-            h = Av
-            u = jnp.where(at_i, 0, h)
-            s = c - jnp.dot(b, u)
-            c00, c01, c11 = r, 1 + jnp.dot(g, d), jnp.dot(d, h)
-            det = c00 * c11 - c01 * c01
-            ok_grow = jnp.isfinite(s) & (s > tiny)
-            ok_rep = jnp.isfinite(det) & (jnp.abs(det) > tiny * tiny)
-            ok_g = jnp.where(full, ok_rep, ok_grow)
-            ok = ok_in & ok_g
-            det_safe = jnp.where(ok & full, det, 1)
-            s_safe = jnp.where(ok & ~full, s, 1)
-            # full:  A⁻¹ − (c11 g gᵀ − c01 (g hᵀ + h gᵀ) + c00 h hᵀ) / det
-            # grow:  A⁻¹ + z zᵀ / s, z = u − e_i  (g = 0 here)
-            q = jnp.where(full, h, jnp.where(at_i, -1, u))
-            a_gg = jnp.where(ok & full, -c11 / det_safe, 0)
-            a_gq = jnp.where(ok & full, c01 / det_safe, 0)
-            a_qq = jnp.where(ok, jnp.where(full, -c00 / det_safe, 1 / s_safe), 0)
-            # c11 g gᵀ − c01 (g qᵀ + q gᵀ) + c00 q qᵀ = (a_gg g + a_gq q) gᵀ + (a_gq g + a_qq q) qᵀ
-            pairs = ((a_gg * g + a_gq * q, g), (a_gq * g + a_qq * q, q))
-        A_new = _rank_update(A, live, *pairs)
+            pairs, ok_g = _stable_replacement(g, A_inv_v, b, at_i, full, r_ok, r_safe, c, tiny, ok_in)
+        ok = ok_in & ok_g
+        A_inv_new = _rank_update(A_inv, live, *pairs)  # the update pass, gated by the coefficients
 
         rowsum = jnp.where(others, state.rowsum + b - k_old, 0)
         rowsum = jnp.where(at_i, jnp.sum(b) + c, rowsum)
-        # Row writes (in place) gated by ok, rather than selects over whole (M, d) arrays.
-        gp_part = dict(
-            X=state.X.at[i].set(jnp.where(ok, dx, state.X[i])),
-            Y=state.Y.at[i].set(jnp.where(ok, dp, state.Y[i])),
-            mask=state.mask.at[i].set(ok | state.mask[i]),
-            A_inv=A_new,  # already gated by the zero coefficients
-            rowsum=jnp.where(ok, rowsum, state.rowsum),
-            t_in=state.t_in.at[i].set(jnp.where(ok, state.n_updates, state.t_in[i])),
-            count=jnp.where(ok & ~full, state.count + 1, state.count).astype(jnp.int32),
-        )
         ok_w = ok_in & jnp.all(jnp.isfinite(W))  # a diverging mean rate must not poison the state
         mean_part = _common.select_tree(ok_w, (W, opt_state), (state.W, state.opt_state))
-        one = jnp.ones((), jnp.int32)
         new = state._replace(
-            **gp_part,
+            **_write_slot(state, i, ok, full, dx, dp),
+            A_inv=A_inv_new,
+            rowsum=jnp.where(ok, rowsum, state.rowsum),
             W=mean_part[0],
             opt_state=mean_part[1],
-            n_updates=state.n_updates + jnp.where(ok_in, one, 0),
-            n_skipped=state.n_skipped + jnp.where(ok_in, 0, one),
-            n_guard=state.n_guard + jnp.where(ok_in & ~ok_g, one, 0) + jnp.where(ok_in & ~ok_w, one, 0),
+            **_common.count_outcome(state, ok_in, ~ok_g, ~ok_w),
+            n_clamped=state.n_clamped + (sig_clamped | (cap != cap_in)).astype(jnp.int32),
         )
         # Adaptation: a branch (also under vmap, see hyper.cond_any), so K = 0 costs one test.
         every = jnp.asarray(params.hyper_every, jnp.int32)
@@ -293,12 +279,7 @@ def fogpr(
         if not fused:
             return hyper.cond_any(due, lambda op: _adapt(op[0], op[1], hopt), lambda op: op[0],
                                   (new, params))
-        kappa = jnp.where(new.mask[i], rbf_vector(new.X[i][None], dx_q, sig_rbf)[0], 0)
-        v = Ak + kappa * Ai
-        for l_k, r_k in pairs:
-            v = v + l_k * (jnp.dot(r_k, k_o) + kappa * r_k[i])
-        k_star = jnp.where(at_i, kappa, k_o)
-        out = _predict_from(new, dx_q, k_star, v)
+        out = _fused_prediction(new, dx_q, i, at_i, A_inv_i, A_inv_k, k_o, pairs, sig_rbf)
 
         def adapt_and_predict(op):
             s = _adapt(op[0], op[1], hopt)
@@ -308,7 +289,8 @@ def fogpr(
                               (new, params, dx_q, out))
 
     def update(state: FOGPRState, params: GPParams, dx, dp) -> FOGPRState:
-        return core(state, params, dx, dp)
+        """Learn the pair (δx, δp): growth while fewer than M points, else replacement."""
+        return step(state, params, dx, dp)
 
     def update_predict(state: FOGPRState, params: GPParams, dx, dp, dx_q):
         """``update`` then ``predict(new_state, params, dx_q)``, in one pass over A⁻¹ (fused).
@@ -316,24 +298,121 @@ def fogpr(
         Returns:
           ``(new_state, (mean (p,), var ()))``, equal to the two calls up to rounding.
         """
-        return core(state, params, dx, dp, dx_q)
+        return step(state, params, dx, dp, dx_q)
 
     def predict(state: FOGPRState, params: GPParams, dx_q):
         """Posterior mean (p,) with the current W and latent variance () at δx_q (d,)."""
-        _common.check_params(params)
+        check(params)
         dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         return _predict(state, params, dx_q)
 
-    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "fogpr", dt,
-                 update_predict=jax.jit(update_predict))
+    return Model(_common.checked(init, check, argnum=0), _common.checked(update, check),
+                 _common.checked(predict, check), dim_x, dim_y, "fogpr", dt,
+                 update_predict=_common.checked(update_predict, check), check=check)
 
 
-def _sigmas(state: FOGPRState, params: GPParams):
-    """(σ_RBF, σ_n) in use: the state's learned values while ``params.hyper_every`` > 0."""
+def _write_slot(state: FOGPRState, i, ok, full, dx, dp) -> dict:
+    """Row writes of the new point into slot i (in place), gated by ``ok``."""
+    return dict(
+        X=state.X.at[i].set(jnp.where(ok, dx, state.X[i])),
+        Y=state.Y.at[i].set(jnp.where(ok, dp, state.Y[i])),
+        mask=state.mask.at[i].set(ok | state.mask[i]),
+        t_in=state.t_in.at[i].set(jnp.where(ok, state.n_updates, state.t_in[i])),
+        count=jnp.where(ok & ~full, state.count + 1, state.count).astype(jnp.int32),
+    )
+
+
+def _stable_replacement(g, A_inv_b, b, at_i, full, r_ok, r_safe, c, tiny, ok_in):
+    r"""Growth, or remove-then-add replacement, as one rank-2 update of A⁻¹ (the default).
+
+    With g = A⁻¹ e_i (zero while growing), b = k(X, δx) on the slots that stay:
+
+    .. math::  u = A^{-1} b - g\,(g^T b)/g_i,\quad s = 1 + σ_n^2 - b^T u,\quad z = u - e_i,\\
+               A^{-1} \leftarrow A^{-1} - g g^T / g_i + z z^T / s
+
+    (the Schur-complement downdate of slot i, then the block growth formula into it).
+
+    Returns:
+      ``(pairs, ok_guard)``: the rank-1 terms (l, r) of ``A⁻¹ + Σ l rᵀ``, zero when the step is
+      refused; ``ok_guard`` False when the pivot g_i or s is not positive and finite.
+    """
+    u = A_inv_b - g * (jnp.dot(g, b) / r_safe)
+    u = jnp.where(at_i, 0, u)
+    s = c - jnp.dot(b, u)
+    ok_g = jnp.isfinite(s) & (s > tiny) & (r_ok | ~full)
+    ok = ok_in & ok_g
+    z = jnp.where(at_i, -1, u)
+    a1 = jnp.where(ok & full, -1 / r_safe, 0)
+    a2 = jnp.where(ok, 1 / jnp.where(ok, s, 1), 0)
+    return ((a1 * g, g), (a2 * z, z)), ok_g
+
+
+def _rank2_replacement(g, h, b, d, at_i, full, g_i, c, tiny, ok_in):
+    r"""The paper's rank-2 (Sherman–Morrison) replacement of row and column i; growth as above.
+
+    With d = (new − old column of A at slot i), g = A⁻¹ e_i, h = A⁻¹ d:
+
+    .. math::  C = \begin{bmatrix} g_i & 1 + g^T d \\ 1 + d^T g & d^T h \end{bmatrix},\quad
+               A^{-1} \leftarrow A^{-1} - [g\; h]\, C^{-1} [g\; h]^T .
+
+    It loses digits when det C cancels, the usual case, since the forgotten point is the most
+    redundant one (``benchmarks/results/gp.json``, drift table).
+
+    Returns:
+      ``(pairs, ok_guard)`` as :func:`_stable_replacement`.
+    """
+    u = jnp.where(at_i, 0, h)
+    s = c - jnp.dot(b, u)
+    c00, c01, c11 = g_i, 1 + jnp.dot(g, d), jnp.dot(d, h)
+    det = c00 * c11 - c01 * c01
+    ok_grow = jnp.isfinite(s) & (s > tiny)
+    ok_rep = jnp.isfinite(det) & (jnp.abs(det) > tiny * tiny)
+    ok_g = jnp.where(full, ok_rep, ok_grow)
+    ok = ok_in & ok_g
+    det_safe = jnp.where(ok & full, det, 1)
+    s_safe = jnp.where(ok & ~full, s, 1)
+    # full:  A⁻¹ − (c11 g gᵀ − c01 (g hᵀ + h gᵀ) + c00 h hᵀ) / det
+    # grow:  A⁻¹ + z zᵀ / s, z = u − e_i  (g = 0 here)
+    q = jnp.where(full, h, jnp.where(at_i, -1, u))
+    a_gg = jnp.where(ok & full, -c11 / det_safe, 0)
+    a_gq = jnp.where(ok & full, c01 / det_safe, 0)
+    a_qq = jnp.where(ok, jnp.where(full, -c00 / det_safe, 1 / s_safe), 0)
+    # c11 g gᵀ − c01 (g qᵀ + q gᵀ) + c00 q qᵀ = (a_gg g + a_gq q) gᵀ + (a_gq g + a_qq q) qᵀ
+    return ((a_gg * g + a_gq * q, g), (a_gq * g + a_qq * q, q)), ok_g
+
+
+def _fused_prediction(new: FOGPRState, dx_q, i, at_i, A_inv_i, A_inv_k, k_o, pairs, sig_rbf):
+    r"""Mean and variance of the updated state at δx_q from the reads made before the update.
+
+    With k_* = k_o + κ e_i (k_o: the query's kernel column on the slots that stay, κ = k(δx_q,
+    x_i) of the new point) and A⁻¹_new = A⁻¹ + Σ l rᵀ:
+
+    .. math::  A^{-1}_{new} k_* = A^{-1} k_o + Σ l\,(r^T k_o) + κ\,(A^{-1} e_i + Σ l\, r_i),
+
+    so predicting needs no second read of A⁻¹: 3 passes over (M, M) per step instead of 4
+    (benchmarks/NOTES_gpu.md).
+    """
+    kappa = jnp.where(new.mask[i], rbf_vector(new.X[i][None], dx_q, sig_rbf)[0], 0)
+    v = A_inv_k + kappa * A_inv_i
+    for l_k, r_k in pairs:
+        v = v + l_k * (jnp.dot(r_k, k_o) + kappa * r_k[i])
+    k_star = jnp.where(at_i, kappa, k_o)
+    return _predict_from(new, dx_q, k_star, v)
+
+
+def _sigmas(state: FOGPRState, params: GPParams, with_flag: bool = False):
+    """(σ_RBF, σ_n) in use: the state's learned values while ``params.hyper_every`` > 0.
+
+    σ_RBF below a tiny positive number (0 would make the kernel 0/0) is raised to it; with
+    ``with_flag`` also returns whether that happened (counted in ``state.n_clamped``).
+    """
     dt = state.A_inv.dtype
     on = jnp.asarray(params.hyper_every) > 0
-    return (jnp.where(on, state.sigma_rbf, jnp.asarray(params.sigma_rbf, dt)),
-            jnp.where(on, state.sigma_n, jnp.asarray(params.sigma_n, dt)))
+    sig_rbf = jnp.where(on, state.sigma_rbf, jnp.asarray(params.sigma_rbf, dt))
+    sig_n = jnp.where(on, state.sigma_n, jnp.asarray(params.sigma_n, dt))
+    small = sig_rbf < _tiny(dt)
+    sig_rbf = jnp.where(small, _tiny(dt), sig_rbf)
+    return (sig_rbf, sig_n, small) if with_flag else (sig_rbf, sig_n)
 
 
 def _predict(state: FOGPRState, params: GPParams, dx_q):
@@ -376,7 +455,7 @@ def adapt_hyper(state: FOGPRState, params: GPParams,
       the state with new ``sigma_rbf``, ``sigma_n``, ``A_inv``, ``rowsum`` and counters
       (``n_hyper`` += 1; clips in ``n_hyper_clamped``; dropped steps in ``n_guard``).
     """
-    _common.check_params(params)
+    _common.check_params(params, hyper=True)
     return _adapt_jit(state, params, _DEFAULT_HYPER_OPT if optimizer is None else optimizer)
 
 

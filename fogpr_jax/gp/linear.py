@@ -44,19 +44,22 @@ def linear(dim_x: int = 6, dim_y: int = 6, normalized: bool = False, dtype=jnp.f
       dtype: float64 (default) or float32 (this model is well conditioned in float32).
 
     Returns:
-      ``Model(init, update, predict, dim_x, dim_y, "linear", dtype)``.
+      ``Model(init, update, predict, dim_x, dim_y, "linear", dtype, check=...)``.
     """
     dim_x = _common.check_int("dim_x", dim_x)
     dim_y = _common.check_int("dim_y", dim_y)
     dt = _common.resolve_dtype(dtype)
 
+    def check(params):
+        return _common.check_params(params, kernel=False)
+
     def init(params: GPParams) -> LinearState:
-        _common.check_params(params)
+        check(params)
         z = jnp.zeros((), jnp.int32)
         return LinearState(jnp.zeros((dim_y, dim_x), dt), z, z, z, z)
 
     def update(state: LinearState, params: GPParams, dx, dp) -> LinearState:
-        _common.check_params(params)
+        check(params)
         dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
@@ -67,19 +70,14 @@ def linear(dim_x: int = 6, dim_y: int = 6, normalized: bool = False, dtype=jnp.f
         H = state.H + gain * jnp.outer(e, dx)
         ok_h = jnp.all(jnp.isfinite(H))
         ok = ok_in & ok_h
-        one = jnp.ones((), jnp.int32)
-        return LinearState(
-            jnp.where(ok, H, state.H),
-            state.count,
-            state.n_updates + jnp.where(ok_in, one, 0),
-            state.n_skipped + jnp.where(ok_in, 0, one),
-            state.n_guard + jnp.where(ok_in & ~ok_h, one, 0),
-        )
+        return LinearState(jnp.where(ok, H, state.H), state.count,
+                           **_common.count_outcome(state, ok_in, ~ok_h))
 
     def predict(state: LinearState, params: GPParams, dx_q):
         """(H δx_q (p,), 0.0)."""
-        _common.check_params(params)
+        check(params)
         dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         return state.H @ dx_q, jnp.zeros((), dt)
 
-    return Model(jax.jit(init), jax.jit(update), jax.jit(predict), dim_x, dim_y, "linear", dt)
+    return Model(_common.checked(init, check, argnum=0), _common.checked(update, check),
+                 _common.checked(predict, check), dim_x, dim_y, "linear", dt, check=check)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from fogpr_jax.gp import _common
 from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.params import GPParams
 
@@ -26,4 +27,5 @@ def offline(model: Model) -> Model:
         learning = (until < 0) | (state.n_updates < until)
         return jax.lax.cond(learning, lambda s: model.update(s, params, dx, dp), lambda s: s, state)
 
-    return model._replace(update=jax.jit(update), name="offline_" + model.name)
+    check = model.check or _common.check_params
+    return model._replace(update=_common.checked(update, check), name="offline_" + model.name)

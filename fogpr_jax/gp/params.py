@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["GPParams", "batch_params"]
+__all__ = ["GPParams", "batch_params", "validate"]
 
 
 class GPParams(NamedTuple):
@@ -55,6 +55,23 @@ class GPParams(NamedTuple):
     sigma_n_min: float = 1e-3
     sigma_n_max: float = 1.0
 
+    def check(self, max_capacity: int | None = None) -> GPParams:
+        """Refuse values no model can use; returns ``self``.
+
+        Checks every field that holds concrete numbers (Python, numpy or committed JAX
+        arrays, scalars or (B,) batches); traced fields (inside ``jit``/``vmap``) are skipped,
+        where the models clamp instead (see :func:`validate`).
+
+        Args:
+          max_capacity: the FO-GPR model's static ``max_capacity``; ``capacity`` must not
+            exceed it (None: only ``capacity >= 1`` is checked).
+
+        Raises:
+          ValueError naming the field, its value and the allowed range.
+        """
+        validate(self, max_capacity=max_capacity, kernel=True, hyper=True)
+        return self
+
 
 def batch_params(params: GPParams) -> GPParams:
     """Broadcast every field to the batch size B of the fields given as (B,) arrays.
@@ -80,3 +97,80 @@ def batch_params(params: GPParams) -> GPParams:
         raise ValueError("batch_params needs at least one (B,) field")
     B = next(iter(sizes.values()))
     return GPParams(*(jnp.broadcast_to(jnp.asarray(v), (B,)) for v in params))
+
+
+def _concrete(value):
+    """``value`` as a float64 numpy array, or None when it is traced (no number to check)."""
+    import jax  # local: see batch_params
+    import numpy as np
+
+    if isinstance(value, jax.core.Tracer):
+        return None
+    if isinstance(value, (bool, np.bool_)):
+        return np.asarray(value, np.float64)
+    try:
+        return np.asarray(value, np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"must be a number or an array of numbers, got {value!r}") from None
+
+
+def _require(name, value, ok, want: str):
+    import numpy as np
+
+    v = _concrete(value)
+    if v is None:
+        return
+    bad = ~ok(v)
+    if np.any(bad):
+        shown = np.asarray(value)
+        shown = shown.item() if shown.ndim == 0 else shown[bad].tolist()
+        raise ValueError(f"GPParams.{name} must be {want}, got {shown!r}")
+
+
+def validate(params: GPParams, *, max_capacity: int | None = None, kernel: bool = True,
+             hyper: bool = False) -> GPParams:
+    """Check the concrete fields a model uses; traced fields are skipped.
+
+    What each model does with a traced (in-``jit``) value out of range instead: FO-GPR clips
+    ``capacity`` into [1, max_capacity] and ``sigma_rbf`` up to a tiny positive number and
+    counts the steps that needed it in ``state.n_clamped``; the learned-σ bounds are applied
+    as ``clip(θ, log min, log max)``, which returns ``log max`` when min > max.
+
+    Args:
+      params: a :class:`GPParams`.
+      max_capacity: check ``1 <= capacity <= max_capacity`` (FO-GPR); None skips capacity.
+      kernel: check ``sigma_rbf > 0`` and ``sigma_n >= 0`` (finite).
+      hyper: check the learned-σ settings: ``0 < sigma_rbf_min <= sigma_rbf_max``,
+        ``0 < sigma_n_min <= sigma_n_max``, ``hyper_every >= 0``, ``hyper_steps >= 0``.
+
+    Returns:
+      ``params`` unchanged.
+
+    Raises:
+      ValueError naming the first field out of range.
+    """
+    import numpy as np
+
+    finite = np.isfinite
+    if kernel:
+        _require("sigma_rbf", params.sigma_rbf, lambda v: finite(v) & (v > 0),
+                 "a finite length scale > 0 (0 divides by zero in the RBF kernel)")
+        _require("sigma_n", params.sigma_n, lambda v: finite(v) & (v >= 0), "a finite noise std >= 0")
+    if max_capacity is not None:
+        cap = int(max_capacity)
+        _require("capacity", params.capacity, lambda v: (v == np.round(v)) & (v >= 1) & (v <= cap),
+                 f"an integer in [1, max_capacity={cap}] (build the model with a larger "
+                 f"max_capacity to keep more points)")
+    if hyper:
+        for lo_name, hi_name in (("sigma_rbf_min", "sigma_rbf_max"), ("sigma_n_min", "sigma_n_max")):
+            _require(lo_name, getattr(params, lo_name), lambda v: finite(v) & (v > 0), "a finite bound > 0")
+            _require(hi_name, getattr(params, hi_name), lambda v: finite(v) & (v > 0), "a finite bound > 0")
+            lo, hi = _concrete(getattr(params, lo_name)), _concrete(getattr(params, hi_name))
+            if lo is not None and hi is not None and np.any(lo > hi):
+                raise ValueError(f"GPParams.{lo_name} must be <= {hi_name}, got "
+                                 f"{np.asarray(getattr(params, lo_name)).tolist()!r} > "
+                                 f"{np.asarray(getattr(params, hi_name)).tolist()!r}")
+        for name in ("hyper_every", "hyper_steps"):
+            _require(name, getattr(params, name), lambda v: (v == np.round(v)) & (v >= 0),
+                     "an integer >= 0")
+    return params

@@ -34,7 +34,7 @@ def test_standard_gpr_equals_sklearn_on_the_same_points(n, stream):
 
 
 def test_standard_gpr_with_learned_mean_equals_the_oracle_and_fogpr_while_growing(stream, oracle):
-    params = gp.GPParams(sigma_n=1e-3)
+    params = gp.GPParams(sigma_n=1e-3, capacity=100)
     X, Y = stream(60, step=0.05)
     exact = gp.standard_gpr(max_points=100, dim_x=D, dim_y=P)
     online = gp.fogpr(max_capacity=100, dim_x=D, dim_y=P)

@@ -86,6 +86,35 @@ def test_rank2_fogpr_is_exact_when_well_conditioned_and_its_drift_is_reported(
         assert errs_stable[n]["mean"] < errs[n]["mean"]
 
 
+@pytest.mark.parametrize("sigma_n, bound", [(0.1, 1e-8), (0.03, 1e-5), (0.01, 3e-3)])
+def test_rank2_drift_vs_exact_algebra_stays_bounded_over_20000_replacements(stream, oracle, sigma_n, bound):
+    # The rank-2 form loses digits in the 2x2 capacitance at every replacement (worse as sigma_n
+    # shrinks), but the error must not accumulate along the stream: it stays below a bound set
+    # by sigma_n (about 10x the measured level) and at most 10x its level after 1000 steps.
+    M = 60
+    model = gp.fogpr(max_capacity=M, dim_x=D, dim_y=P, replacement="rank2")
+    run = scan_runner(model)
+    params = gp.GPParams(capacity=M, sigma_n=sigma_n)
+    X, Y = stream(M + 20000, step=0.03)
+    state, done, errs = model.init(params), 0, {}
+    for n in (1000, 5000, 20000):
+        state = run(state, params, X[done:M + n], Y[done:M + n])
+        done = M + n
+        xq = X[done - 1] + 0.02
+        mean, _ = model.predict(state, params, xq)
+        m_ex, _, _ = oracle(state, params, xq)
+        m = np.asarray(state.mask)
+        Xs = np.asarray(state.X)[m]
+        A = np.exp(-((Xs[:, None] - Xs[None]) ** 2).sum(-1) / (2 * 0.6**2)) + sigma_n**2 * np.eye(M)
+        inv_err = np.abs(np.asarray(state.A_inv)[np.ix_(m, m)] @ A - np.eye(M)).max()
+        errs[n] = (rel(mean, m_ex), inv_err)
+    assert int(state.n_guard) == 0 and int(state.count) == M
+    for n, (e_mean, e_inv) in errs.items():
+        assert e_mean <= bound, (n, errs)
+        assert e_inv <= 100 * bound, (n, errs)
+    assert errs[20000][0] <= 10 * errs[1000][0] + 1e-14, errs
+
+
 def test_A_inv_is_the_inverse_of_the_stored_gram_and_empty_slots_are_zero(stream):
     model = gp.fogpr(max_capacity=40, dim_x=D, dim_y=P)
     params = gp.GPParams(sigma_n=0.05, capacity=30)
@@ -118,7 +147,7 @@ def test_runtime_capacity_equals_a_model_built_with_that_static_capacity(stream)
         np.testing.assert_allclose(vb, vs, rtol=1e-9, atol=1e-12)
 
 
-def test_vmap_over_params_equals_separate_runs_without_recompiling(stream):
+def test_vmap_over_params_equals_separate_runs_without_recompiling(stream, count_compiles):
     model = gp.fogpr(max_capacity=40, dim_x=D, dim_y=P)
     run = scan_runner(model)
     X, Y = stream(120, step=0.1)
@@ -139,21 +168,26 @@ def test_vmap_over_params_equals_separate_runs_without_recompiling(stream):
         np.testing.assert_allclose(vars_[b], v, rtol=1e-9, atol=1e-12)
         assert int(states.count[b]) == prm.capacity
     # a second call with new numbers (same shapes) reuses the compiled scan
-    n_compiled = run._cache_size()
-    run(model.init(rows[1]), rows[1], X, Y)
-    assert run._cache_size() == n_compiled
+    with count_compiles() as n:
+        run(model.init(rows[1]), rows[1], X, Y)
+    assert n[0] == 0
 
 
-def test_update_does_not_recompile_on_the_second_call(stream):
+def test_update_does_not_recompile_on_the_second_call(stream, count_compiles):
     model = gp.fogpr(max_capacity=30, dim_x=D, dim_y=P)
     params = gp.GPParams(capacity=jnp.asarray(30), sigma_rbf=jnp.asarray(0.6))
-    X, Y = stream(3)
-    s = model.update(model.init(params), params, X[0], Y[0])
-    n = model.update._cache_size()
-    s = model.update(s, params, X[1], Y[1])
-    s = model.update(s, params._replace(sigma_rbf=jnp.asarray(0.7)), X[2], Y[2])
-    assert model.update._cache_size() == n
+    X, Y = stream(4)
+    with count_compiles() as first:
+        s = model.update(model.init(params), params, X[0], Y[0])
+    assert first[0] >= 1  # the counter sees compilations
+    with count_compiles() as n:
+        s = model.update(s, params, X[1], Y[1])
+        s = model.update(s, params._replace(sigma_rbf=jnp.asarray(0.7)), X[2], Y[2])
+    assert n[0] == 0
     assert int(s.count) == 3
+    with count_compiles() as strong:  # jnp.asarray(0.6) is weakly typed, np.float64 is not
+        model.update(s, params._replace(sigma_rbf=np.float64(0.7)), X[3], Y[3])
+    assert strong[0] >= 1  # a new signature compiles, and the counter sees it
 
 
 def test_plain_jit_vmap_of_one_and_grad_of_predict_agree_and_are_finite(stream):
@@ -245,7 +279,7 @@ def test_float32_stays_bounded_at_sigma_n_0p1(stream, oracle):
 
 def test_wrong_shapes_and_types_raise_errors_naming_the_argument():
     model = gp.fogpr(max_capacity=5, dim_x=D, dim_y=P)
-    params = gp.GPParams()
+    params = gp.GPParams(capacity=5)
     s = model.init(params)
     with pytest.raises(ValueError, match=r"dx must have shape \(6,\)"):
         model.update(s, params, np.zeros(5), np.zeros(P))

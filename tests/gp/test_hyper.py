@@ -1,8 +1,6 @@
 """Online hyperparameters of FO-GPR (fogpr_jax/gp/hyper.py): evidence gradient, convergence to
 scikit-learn's optimum, exactness after adaptation, noise recovery, K = 0, jit/vmap."""
 
-import importlib
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -179,22 +177,21 @@ def test_zero_interval_leaves_the_state_bitwise_equal_to_fixed_hyperparameters(
     assert float(plain.sigma_rbf) == 0.6 and float(plain.sigma_n) == 1e-2
 
 
-def test_adaptive_update_does_not_recompile_on_the_second_call(stream):
+def test_adaptive_update_does_not_recompile_on_the_second_call(stream, count_compiles):
     model = gp.fogpr(max_capacity=20, dim_x=D, dim_y=P)
     params = gp.GPParams(capacity=20, hyper_every=2)
     X, Y = stream(4)
     s = model.update(model.init(params), params, X[0], Y[0])
-    n = model.update._cache_size()
-    s = model.update(s, params, X[1], Y[1])  # adapts (2nd accepted update)
-    s = model.update(s, params._replace(hyper_every=1, hyper_lr=0.1, hyper_steps=2), X[2], Y[2])
-    s = model.update(s, params._replace(hyper_every=0), X[3], Y[3])
-    assert model.update._cache_size() == n
+    with count_compiles() as n:
+        s = model.update(s, params, X[1], Y[1])  # adapts (2nd accepted update)
+        s = model.update(s, params._replace(hyper_every=1, hyper_lr=0.1, hyper_steps=2), X[2], Y[2])
+        s = model.update(s, params._replace(hyper_every=0), X[3], Y[3])
+    assert n[0] == 0
     assert int(s.n_hyper) == 2 and int(s.count) == 4
-    adapt = importlib.import_module("fogpr_jax.gp.fogpr")._adapt_jit
     gp.adapt_hyper(s, params)
-    n_adapt = adapt._cache_size()
-    gp.adapt_hyper(s, params._replace(hyper_lr=0.2, hyper_steps=5))
-    assert adapt._cache_size() == n_adapt
+    with count_compiles() as n_adapt:
+        gp.adapt_hyper(s, params._replace(hyper_lr=0.2, hyper_steps=5))
+    assert n_adapt[0] == 0
 
 
 def test_vmap_over_worlds_and_params_equals_separate_runs_and_reports_learned_values(stream):

@@ -42,7 +42,7 @@ def test_model_kind_runs_in_scan_under_vmap_with_integer_counters(kind):
         _, (m1, v1) = run(prm)
         np.testing.assert_allclose(mean[b], m1, rtol=1e-9, atol=1e-12)
     # vmap over states with shared params (in_axes=(0, None, 0))
-    p0 = gp.GPParams()
+    p0 = gp.GPParams(capacity=8)
     s0 = jax.vmap(lambda _: model.init(p0))(jnp.arange(3))
     s1 = jax.vmap(model.update, in_axes=(0, None, 0, 0))(s0, p0, X[:3], Y[:3])
     m, _ = jax.vmap(model.predict, in_axes=(0, None, None))(s1, p0, X[0])
