@@ -334,7 +334,9 @@ def _load(path: Path, seen: tuple) -> dict:
 
 
 def default_config() -> dict:
-    """The embedded default config (``fogpr run`` with no CONFIG): a small synthetic sweep."""
+    """The embedded default config (``fogpr run`` with no CONFIG, ``fogpr_jax/default_config.yaml``):
+    a small FO-GPR sweep (σ_RBF × η, 4 seeds, 100 steps) on the peg-in-hole task with stretchable
+    fabric, into ``results/quickstart``."""
     text = resources.files("fogpr_jax").joinpath("default_config.yaml").read_text()
     return load_yaml(text)
 

@@ -27,9 +27,11 @@ __all__ = ["Estimate", "estimate", "PER_WORLD_STEP_S", "COMPILE_S", "ROBOT_BUILD
 # M = 300, σ adapted every 10 steps) on the shared 2-core machine at load average 7-10, then
 # scaled by 2 / load to an idle 2-core CPU (a process got about that share of it). Checked on the
 # quick start: measured 64 s at load 4 (~30-40 s idle); this model says ~45 s.
-# Seconds per world-step without the robot (the synthetic rope has none):
+# Seconds per world-step without the robot (the synthetic rope has none; its number is from
+# configs/sweeps/synthetic_noise.yaml end to end, 146 s at load 8, in chunks of 256 as its configs
+# use: a batch of 256 FO-GPR states (M = 300) no longer fits the cache, 16 would cost a fifth):
 PER_WORLD_STEP_S = {
-    "synthetic": 0.1e-3,
+    "synthetic": 0.5e-3,
     "rolled_towel": 13e-3,
     "plastic_sheet": 14e-3,
     "peg_in_hole_stretchable": 24e-3,

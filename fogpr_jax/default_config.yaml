@@ -1,7 +1,8 @@
 # The embedded default: what `fogpr run` runs with no CONFIG. A small sweep of the paper's
-# peg-in-hole task with stretchable fabric (MuJoCo flex, C backend): sigma_RBF x eta, 4 seeds,
-# 100 control steps (~1 min on a 2-core laptop CPU). configs/peg_in_hole_stretchable.yaml is the
-# same task at full size; configs/synthetic.yaml is the physics-free rope (seconds).
+# peg-in-hole task with stretchable fabric (MuJoCo flex, C backend, no robot): sigma_RBF x eta,
+# 4 seeds, 100 control steps, into results/quickstart (about 1 min on a shared 2-core CPU, most
+# of it compiling). configs/peg_in_hole_stretchable.yaml is the same task at full size, with the
+# YuMi; configs/synthetic.yaml is the physics-free rope.
 name: quickstart
 task: peg_in_hole_stretchable
 backend: c

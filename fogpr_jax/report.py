@@ -6,6 +6,9 @@ objects made without pyplot (no global state, no display needed).
 
 Convergence time (``conv_steps``) is the mean of ``steps_to_converge`` over the *successful*
 rollouts of a cell (NaN where none succeeded); success rate is the mean of ``success``.
+:data:`METRICS` says what each metric means and its unit; :func:`metric_legend` writes that
+for the metrics of a table (the unit of the feature error depends on the task's feature:
+:data:`ERROR_UNITS`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,11 @@ import numpy as np
 from fogpr_jax import results as _results
 
 __all__ = [
+    "ReportError",
+    "METRICS",
+    "ERROR_UNITS",
+    "metric_legend",
+    "tasks_of",
     "ReportFiles",
     "load",
     "metric_names",
@@ -41,6 +49,87 @@ _ID_COLUMNS = ("combo", "item", "seed")
 _LABELS = {"model.sigma_rbf": "σ_RBF", "controller.eta": "η", "model.capacity": "M",
            "success": "success rate", CONV: "convergence time (steps)",
            "final_error": "final feature error"}
+
+
+# metric -> (unit, meaning). "feature" is the task's feature unit (ERROR_UNITS); table cells are
+# means over the rollouts of a row, so a 0/1 or count metric reads as a rate or a mean count.
+METRICS: dict[str, tuple[str, str]] = {
+    "success": ("fraction of rollouts", "the feature error stayed below the tolerance "
+                "(metrics.tol) for the last metrics.success_window steps"),
+    CONV: ("control steps", "mean steps_to_converge over the successful rollouts (nan: none)"),
+    "final_error": ("feature", "||x - x_goal|| after the last step, on the true (noise-free) "
+                    "points"),
+    "initial_error": ("feature", "||x - x_goal|| before the first step"),
+    "error_trace": ("feature", "||x - x_goal|| per step (traces)"),
+    "steps_to_converge": ("control steps", "steps until the error entered the tolerance for "
+                          "good (the rollout's length if never)"),
+    "effort": ("m", "sum over steps of the commanded gripper displacement norm"),
+    "sim_failed": ("fraction of rollouts", "the physics became non-finite and was frozen"),
+    "gp_guard": ("count per rollout", "numerical recoveries in the model (pivot/Schur guards)"),
+    "gp_skipped": ("count per rollout", "observations the model skipped (non-finite input)"),
+    "lost_frac": ("fraction of points", "feedback points the sensor lost, mean over steps"),
+    "stale_frac": ("fraction of points", "feedback points the tracker could not vouch for, "
+                   "mean over steps"),
+    "track_rmse": ("m", "RMS error of the tracked feedback points against the true ones"),
+    "n_invalid": ("steps per rollout", "steps with invalid features (zero command)"),
+    "n_nonfinite": ("steps per rollout", "non-finite commands zeroed"),
+    "n_query_clipped": ("steps per rollout", "queries shrunk by the trust region"),
+    "n_gated": ("steps per rollout", "spans dropped unlearned (too little motion)"),
+    "n_saturated": ("steps per rollout", "commands cut to controller.max_speed"),
+    "gp_sigma_rbf": ("unitless", "the model's σ_RBF at the end (inputs in units of "
+                     "controller.dx_scale; nan for models without it)"),
+    "gp_sigma_n": ("unitless", "the model's σ_n at the end (outputs in units of "
+                   "controller.dp_scale; nan for models without it)"),
+    "gp_hyper_clamped": ("count per rollout", "times an adapted σ_RBF/σ_n was clipped to its "
+                         "bounds"),
+}
+
+# Unit of ||x - x_goal|| per task: the norm of the task's feature vector (fogpr_jax.features).
+ERROR_UNITS: dict[str, str] = {
+    "synthetic": "m (positions of two rope points)",
+    "rolled_towel": "m (centroid and end-to-end distance)",
+    "plastic_sheet": "mixed: m (centroid) and unitless (surface variation, 0..1/3)",
+    "peg_in_hole_stretchable": "m (positions of two points)",
+    "peg_in_hole_unstretchable": "m (positions of two points)",
+    "towel_folding": "unitless (135-bin FPFH histogram of fractions; 0.02 = 2 % of its mass)",
+}
+
+
+class ReportError(ValueError):
+    """A report request that does not fit the results (e.g. a plot key that is not an axis)."""
+
+
+def tasks_of(data: Mapping[str, np.ndarray], manifest: Mapping) -> list[str]:
+    """The tasks of a results directory (several when ``task`` is a sweep axis)."""
+    if "task" in data:
+        return [str(t) for t in _uniques(data["task"])]
+    return [str(manifest["spec"]["structural"].get("task"))]
+
+
+def metric_legend(metrics: Sequence[str], tasks: Sequence[str] = ()) -> str:
+    """A markdown list of what each of ``metrics`` means and its unit (unknown names skipped).
+
+    Args:
+      metrics: column names (axis and id columns are skipped).
+      tasks: the tasks of the results, for the unit of the feature error.
+    """
+    lines = []
+    for m in metrics:
+        if m not in METRICS and m != "n":
+            continue
+        if m == "n":
+            lines.append("- `n`: rollouts in the row (seeds × anything not in the row's key)")
+            continue
+        unit, doc = METRICS[m]
+        if unit == "feature":
+            units = sorted({ERROR_UNITS.get(t, "the task's feature unit") for t in tasks}) or \
+                ["the task's feature unit"]
+            unit = "; ".join(units) if len(tasks) <= 1 else "; ".join(
+                f"{t}: {ERROR_UNITS.get(t, 'the feature unit')}" for t in tasks)
+        lines.append(f"- `{m}` [{unit}]: {doc}")
+    if not lines:
+        return ""
+    return "Metrics (means over the rollouts of a row):\n" + "\n".join(lines) + "\n"
 
 
 class ReportFiles(NamedTuple):
@@ -251,18 +340,39 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_axes(manifest: Mapping, x: str = "model.sigma_rbf", y: str = "controller.eta",
-              facet: str = "model.capacity") -> tuple[str | None, str | None, str | None, list[str]]:
-    """``(x, y, facet, rest)`` for a sweep's heatmaps: the wanted keys where they are axes,
-    else the sweep's first numeric axes; ``rest`` are the other axes (one figure per value)."""
+_PREFERRED = ("model.sigma_rbf", "controller.eta", "model.capacity")
+
+
+def plot_axes(manifest: Mapping, x: str | None = None, y: str | None = None,
+              facet: str | None = None) -> tuple[str | None, str | None, str | None, list[str]]:
+    """``(x, y, facet, rest)`` for a sweep's heatmaps; ``rest`` are the other axes (one figure
+    per combination of their values).
+
+    A key given must be an axis of the sweep; one left ``None`` is σ_RBF / η / M where that is
+    an axis, else the sweep's first numeric axes (no facet).
+
+    Raises:
+      ReportError naming the valid axes, for a key that is not one or a key given twice.
+    """
     axes = list(manifest["axis_keys"])
     num = list(manifest["numeric_axes"])
-    if x not in axes:
-        x = num[0] if num else (axes[0] if axes else None)
-    if y not in axes or y == x:
-        y = next((k for k in num + axes if k != x), None)
-    if facet not in axes or facet in (x, y):
-        facet = None
+    given = {"x": x, "y": y, "facet": facet}
+    for flag, key in given.items():
+        if key is not None and key not in axes:
+            raise ReportError(f"--{flag} {key!r} is not an axis of this sweep; its axes are "
+                              f"{axes or '(none: a single setting)'}")
+    picked = [k for k in given.values() if k is not None]
+    if len(set(picked)) != len(picked):
+        raise ReportError(f"--x, --y and --facet must be different axes, got x={x!r}, y={y!r}, "
+                          f"facet={facet!r}")
+    first = lambda *taken: next((k for k in num + axes if k not in taken), None)  # noqa: E731
+    px, py, pf = _PREFERRED
+    if x is None:
+        x = px if px in axes and px not in (y, facet) else first(y, facet)
+    if y is None:
+        y = py if py in axes and py not in (x, facet) else first(x, facet)
+    if facet is None and pf in axes and pf not in (x, y):
+        facet = pf
     return x, y, facet, [k for k in axes if k not in (x, y, facet)]
 
 
@@ -272,16 +382,18 @@ def combinations(data: Mapping[str, np.ndarray], keys: Sequence[str]) -> list[di
 
 
 def write_report(results_dir: str | Path, out_dir: str | Path | None = None,
-                 x: str = "model.sigma_rbf", y: str = "controller.eta",
-                 facet: str = "model.capacity") -> ReportFiles:
-    """Write ``report.md`` and PNG figures for a results directory.
+                 x: str | None = None, y: str | None = None,
+                 facet: str | None = None) -> ReportFiles:
+    """Write ``report.md`` (summary table, metric legend with units) and PNG figures.
 
     Heatmaps of success rate and convergence time over ``x`` × ``y`` with one panel per ``facet``
     value, one figure per combination of the remaining axes; error-vs-time curves for each trace
-    metric. Keys that are not axes of the sweep fall back to the sweep's first numeric axes.
+    metric. Keys left ``None`` are chosen by :func:`plot_axes`.
 
     Returns:
       :class:`ReportFiles` (markdown path, figure paths). Default ``out_dir``: RESULTS/report.
+    Raises:
+      ReportError for a key that is not an axis of the sweep (before anything is written).
     """
     results_dir = Path(results_dir)
     out = Path(out_dir) if out_dir is not None else results_dir / "report"
@@ -316,7 +428,10 @@ def write_report(results_dir: str | Path, out_dir: str | Path | None = None,
              f"- fingerprint `{man['fingerprint']}`, git `{(man.get('git') or {}).get('commit')}`"
              f", jax {man['versions'].get('jax')}",
              "", "## Summary (mean over seeds; `conv_steps` over successful rollouts)", "",
-             markdown_table(summary), "## Figures", ""]
+             markdown_table(summary),
+             metric_legend([c for c in (summary[0] if summary else {}) if c not in axes],
+                           tasks_of(data, man)),
+             "## Figures", ""]
     lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figures]
     md = out / "report.md"
     _results.atomic_write_bytes(md, ("\n".join(lines) + "\n").encode())

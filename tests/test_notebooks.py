@@ -25,8 +25,11 @@ def results_dir(tmp_path_factory):
     return out
 
 
-def _execute(path: Path, results: Path, monkeypatch) -> "nbformat.NotebookNode":
-    monkeypatch.setenv("FOGPR_RESULTS", str(results))
+def _execute(path: Path, results: Path | None, monkeypatch) -> "nbformat.NotebookNode":
+    if results is None:
+        monkeypatch.delenv("FOGPR_RESULTS", raising=False)
+    else:
+        monkeypatch.setenv("FOGPR_RESULTS", str(results))
     nb = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
                                      resources={"metadata": {"path": str(path.parent)}})
@@ -50,6 +53,25 @@ def test_analysis_notebook_draws_the_sweeps_figures_and_matches_the_closed_form(
     assert got["rows"] == len(refs) == 48
     assert got["success"] == pytest.approx(np.mean([r["success"] for r in refs]))
     assert got["final_error"] == pytest.approx(np.mean([r["final_error"] for r in refs]), rel=1e-12)
+    legend = "".join(o["data"].get("text/markdown", "") for o in outputs if "data" in o)
+    assert "- `final_error` [m (positions of two rope points)]:" in legend
+
+
+def test_the_notebook_reads_what_fogpr_run_writes_by_default(tmp_path, monkeypatch):
+    """The quick start, then the notebook with no FOGPR_RESULTS: one layout, no path to edit."""
+    import shutil
+
+    from fogpr_jax import cli
+
+    (tmp_path / "notebooks").mkdir()
+    book = shutil.copy(NOTEBOOKS / "analysis.ipynb", tmp_path / "notebooks")
+    monkeypatch.chdir(tmp_path)  # a checkout: results/ beside notebooks/
+    assert cli.main(["run", "--no-progress"], build_fn=ToyBuilder()) == 0
+    nb = _execute(Path(book), None, monkeypatch)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]
+    text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
+    assert json.loads([l for l in text.splitlines() if l.startswith("{")][-1])["rows"] == 16
 
 
 def test_every_notebook_imports_the_package_and_executes(results_dir, monkeypatch):

@@ -125,3 +125,41 @@ def test_a_sweep_over_one_axis_gets_one_row_heatmaps_and_no_axes_gets_curves(tmp
     files = RP.write_report(none)
     assert [p.name for p in files.figures] == ["curves_error_trace.png"]
     assert "| 3 |" in files.markdown.read_text()  # one summary row of n = 3 seeds
+
+
+def test_plot_keys_that_are_not_axes_fail_naming_the_axes_and_defaults_fall_back(sweep_dir):
+    _, man = RP.load(sweep_dir)
+    axes = man["axis_keys"]
+    with pytest.raises(RP.ReportError, match=r"--x 'model\.sigma_n' is not an axis") as e:
+        RP.plot_axes(man, x="model.sigma_n")
+    assert str(axes) in str(e.value)
+    with pytest.raises(RP.ReportError, match="must be different axes"):
+        RP.plot_axes(man, x="controller.eta", y="controller.eta")
+    with pytest.raises(RP.ReportError, match="--facet"):
+        RP.write_report(sweep_dir, sweep_dir / "nope", facet="seed")
+    assert not (sweep_dir / "nope").exists()
+    assert RP.plot_axes(man) == ("model.sigma_rbf", "controller.eta", "model.capacity",
+                                 ["model.kind"])
+    assert RP.plot_axes(man, x="controller.eta", facet="model.kind") == (
+        "controller.eta", "model.sigma_rbf", "model.kind", ["model.capacity"])
+
+
+def test_every_rollout_metric_has_a_meaning_and_a_unit_and_every_task_an_error_unit():
+    from fogpr_jax import config as C
+    from fogpr_jax.rollout import Metrics
+
+    assert set(Metrics._fields) - set(RP.METRICS) == set()
+    assert set(C.TASKS) <= set(RP.ERROR_UNITS)
+    assert RP.ERROR_UNITS["towel_folding"].startswith("unitless")
+    assert RP.ERROR_UNITS["rolled_towel"].startswith("m ")
+
+
+def test_the_report_explains_its_columns_with_units(sweep_dir, tmp_path):
+    md = RP.write_report(sweep_dir, tmp_path / "rep").markdown.read_text()
+    legend = md.split("Metrics (means over the rollouts of a row):", 1)[1].split("## Figures")[0]
+    assert "- `final_error` [m (positions of two rope points)]:" in legend
+    assert "- `conv_steps` [control steps]:" in legend
+    assert "- `success` [fraction of rollouts]:" in legend
+    # a task axis: one unit per task
+    text = RP.metric_legend(["final_error"], ["rolled_towel", "towel_folding"])
+    assert "rolled_towel: m (centroid" in text and "towel_folding: unitless" in text

@@ -111,3 +111,42 @@ def toy_config(**over) -> dict:
     }
     cfg.update(over)
     return cfg
+
+
+class SlowToyBuilder(ToyBuilder):
+    """The toy task whose every chunk spends ``n_waits * wait_s`` seconds inside XLA, in host
+    callbacks (a stand-in for the MuJoCo C physics step). With ``cancellable`` the callback calls
+    ``fogpr_jax._runtime.check_cancel`` as the C backend does, so Ctrl-C ends a chunk at the next
+    wait; without it the chunk always runs to its end. Metrics equal :class:`ToyBuilder`'s."""
+
+    def __init__(self, n_waits: int = 20, wait_s: float = 0.05, cancellable: bool = True):
+        super().__init__()
+        self.n_waits, self.wait_s, self.cancellable = n_waits, wait_s, cancellable
+
+    def __call__(self, structural: dict) -> Task:
+        import time
+
+        from fogpr_jax import _runtime
+
+        inner = super().__call__(structural)
+        wait_s, cancellable = self.wait_s, self.cancellable
+
+        def host(x):
+            if cancellable:
+                _runtime.check_cancel()
+            time.sleep(wait_s)
+            return np.asarray(x)
+
+        @jax.jit
+        def waits(keys):
+            def body(c, _):
+                return jax.pure_callback(host, jax.ShapeDtypeStruct(c.shape, c.dtype), c), None
+            return jax.lax.scan(body, jnp.zeros(()), None, length=self.n_waits)[0]
+
+        def run(params, keys):
+            zero = waits(keys)
+            out = inner.run(params, keys)
+            out["final_error"] = out["final_error"] + zero  # the waits are part of the result
+            return out
+
+        return Task(inner.default_params, run)
