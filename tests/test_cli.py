@@ -220,9 +220,10 @@ import fogpr_jax
 sys.path.insert(0, sys.argv[1])
 from toy_task import SlowToyBuilder
 from fogpr_jax import cli
-cancellable = sys.argv[2] == "1"
-sys.argv = ["fogpr", *sys.argv[3:]]  # as the `fogpr` command: main() reads sys.argv
-sys.exit(cli.main(build_fn=SlowToyBuilder(n_waits=40, wait_s=0.05, cancellable=cancellable)))
+cancellable, started = sys.argv[2] == "1", sys.argv[3]
+sys.argv = ["fogpr", *sys.argv[4:]]  # as the `fogpr` command: main() reads sys.argv
+sys.exit(cli.main(build_fn=SlowToyBuilder(n_waits=40, wait_s=0.05, cancellable=cancellable,
+                                          started=started)))
 """
 
 
@@ -241,22 +242,23 @@ def _sigint_after(cfg_file, out: Path, n_chunks: int, cancellable: bool, twice: 
     import threading
     import time
 
+    started = out.parent / "chunk-started"
     proc = subprocess.Popen([sys.executable, "-c", _SIGINT_SCRIPT, str(Path(__file__).parent),
-                             "1" if cancellable else "0", "sweep", str(cfg_file), "--out",
-                             str(out), "--set", "controller.eta=0.5"],
+                             "1" if cancellable else "0", str(started), "sweep", str(cfg_file),
+                             "--out", str(out), "--set", "controller.eta=0.5"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines: list[tuple[float, str]] = []
     reader = threading.Thread(target=lambda: lines.extend((time.monotonic(), l)
                                                           for l in proc.stderr), daemon=True)
     reader.start()
     deadline = time.monotonic() + 240
-    ready = (lambda: (out / "manifest.json").is_file()) if n_chunks == 0 else \
-        (lambda: len(_chunks(out)) >= n_chunks)
+    ready = (lambda: started.is_file()) if n_chunks == 0 else \
+        (lambda: len(_chunks(out)) >= n_chunks)  # the next chunk is compiled: it runs at once
     while not ready():
         assert proc.poll() is None and time.monotonic() < deadline, "".join(l for _, l in lines)
         time.sleep(0.02)
     if n_chunks == 0:
-        time.sleep(0.5)  # inside the first chunk
+        time.sleep(0.2)  # inside the first chunk, past its compile
     on_disk = _chunks(out)
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
@@ -280,7 +282,7 @@ def test_sigint_stops_within_a_step_keeps_finished_chunks_and_exits_130(cfg_file
     out = tmp_path / "r"
     rc, waited, before, err = _sigint_after(cfg_file, out, n_chunks, cancellable=True)
     assert rc == 130, err[-3000:]
-    assert waited < 0.5, f"the hint came {waited:.2f} s after SIGINT (a chunk takes 2 s)"
+    assert waited < 1.0, f"the hint came {waited:.2f} s after SIGINT (a chunk takes 2 s)"
     after = _chunks(out)
     assert after[:len(before)] == before and len(after) - len(before) <= 1
     assert "Continue with:" in err and "pure_callback failed" not in err

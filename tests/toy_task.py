@@ -119,9 +119,11 @@ class SlowToyBuilder(ToyBuilder):
     ``fogpr_jax._runtime.check_cancel`` as the C backend does, so Ctrl-C ends a chunk at the next
     wait; without it the chunk always runs to its end. Metrics equal :class:`ToyBuilder`'s."""
 
-    def __init__(self, n_waits: int = 20, wait_s: float = 0.05, cancellable: bool = True):
+    def __init__(self, n_waits: int = 20, wait_s: float = 0.05, cancellable: bool = True,
+                 started: str | None = None):
         super().__init__()
         self.n_waits, self.wait_s, self.cancellable = n_waits, wait_s, cancellable
+        self.started = started  # a file the first wait creates: the chunk is running, not compiling
 
     def __call__(self, structural: dict) -> Task:
         import time
@@ -131,7 +133,11 @@ class SlowToyBuilder(ToyBuilder):
         inner = super().__call__(structural)
         wait_s, cancellable = self.wait_s, self.cancellable
 
+        started = self.started
+
         def host(x):
+            if started:
+                open(started, "a").close()
             if cancellable:
                 _runtime.check_cancel()
             time.sleep(wait_s)
