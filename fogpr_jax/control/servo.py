@@ -143,12 +143,19 @@ class ServoState(NamedTuple):
 
 
 class Controller(NamedTuple):
-    """``init(params) -> ServoState`` and ``step(state, params, x, x_goal, key, valid=True)``."""
+    """``init(params) -> ServoState`` and ``step(state, params, x, x_goal, key, valid=True)``.
+
+    ``model`` is the model it was built around; ``with_model(other)`` builds the same
+    controller (same options) around another model of the same shapes, e.g. a specialised
+    variant for a compiled robot loop (``fogpr_jax.control.loop``).
+    """
 
     init: Callable[..., ServoState]
     step: Callable[..., tuple[ServoState, jax.Array]]
     dim_x: int
     n_grippers: int
+    model: Any = None
+    with_model: Callable[[Any], Controller] | None = None
 
 
 def _clip_per_gripper(dp: jax.Array, n_grippers: int, max_speed):
@@ -298,4 +305,8 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         )
         return new, dp
 
-    return Controller(init=init, step=step, dim_x=dim_x, n_grippers=n_grippers)
+    def with_model(other) -> Controller:
+        return servo(other, n_grippers, sample=sample, mirror=mirror, dtype=dtype)
+
+    return Controller(init=init, step=step, dim_x=dim_x, n_grippers=n_grippers, model=model,
+                      with_model=with_model)
