@@ -7,7 +7,7 @@
     params = env.default_params()                # EnvParams pytree of numbers (vmappable)
     state = env.reset(key, params)               # EnvState
     state = env.step(state, params, dp)          # dp (n_grippers, 3) [m] per control step
-    obs = env.observe(state, params, key)        # Obs
+    obs = env.observe(state, params, key)        # Obs (sensor: "noisy" unless loaded otherwise)
 
 ``reset``, ``step`` and ``observe`` are pure, traceable JAX functions: they run inside
 ``jax.jit(jax.lax.scan(...))`` and under ``jax.vmap`` over worlds (state, key, params batched).
@@ -39,6 +39,15 @@ unbatchable arrays, so there is no ``(model_batch, in_axes)`` for materials: War
 scales at 1 (checked in ``reset``) and takes the material from the scene config — a
 structural axis, one env per material (:meth:`Env.model_batch` explains this in its error).
 
+Sensors: ``observe`` reports the feedback points through one of :data:`SENSORS`, chosen at
+``load(..., sensor=...)`` (config key ``env.sensor``) or per call: ``"exact"`` (true vertex
+positions, nothing lost), ``"noisy"`` (the default: Gaussian noise ``noise_std`` [m] per
+coordinate and dropout ``dropout_prob``/``dropout_burst``), ``"camera"`` (the scene's depth
+camera, :mod:`fogpr_jax.sim.camera`: points hidden by a fold, a gripper or the robot are lost,
+depth noise grows with z², pixel coordinates are quantised; the dropout chain still applies on
+top for tracking failures the geometry does not explain; ``noise_std`` is not used). All three
+give the same :class:`Obs`, which the tracker consumes alike.
+
 Failure: a world whose physics becomes non-finite (or whose speed exceeds ``max_speed``) is
 flagged ``failed`` and frozen at its last good state; other worlds are unaffected.
 
@@ -60,12 +69,15 @@ import mujoco
 import numpy as np
 
 from fogpr_jax.sim import backends, scenes
+from fogpr_jax.sim import camera as camera_lib
 
-__all__ = ["BACKENDS", "EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
+__all__ = ["BACKENDS", "SENSORS", "EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
            "sample_params"]
 
 # Physics backends of the flex scenes (MJX's JAX backend has no flex: MuJoCo C or MJX-Warp).
 BACKENDS = ("c", "warp")
+# What env.observe reports (see the module docstring); "noisy" is the default.
+SENSORS = ("exact", "noisy", "camera")
 
 
 class EnvParams(NamedTuple):
@@ -137,6 +149,8 @@ class Env:
     robot: Any = None
     _c: Any = None
     _warp: Any = None
+    sensor: str = "noisy"
+    camera: Any = None
 
     # ---- static facts
     @property
@@ -328,21 +342,39 @@ class Env:
         )
         return s._replace(goal_points=self.points(s)[jnp.asarray(self.feedback_idx)])
 
-    def observe(self, state: EnvState, params: EnvParams, key: jax.Array, lost=None) -> Obs:
-        """Observed point cloud with sensing noise and dropout (the paper's tracking failures).
+    def observe(self, state: EnvState, params: EnvParams, key: jax.Array, lost=None,
+                sensor: str | None = None, camera=None) -> Obs:
+        """Observed point cloud through a sensor (the paper's tracking failures).
 
-        points = x + noise_std·ε, ε ~ N(0, I); mask_i ~ Bernoulli(1 − dropout_prob), or
-        ``~lost`` when a (n_points,) ``lost`` mask is given (bursty dropout:
-        :func:`fogpr_jax.sim.sensing.dropout_step` advances it; the rollout does). Masked-out
-        points keep their (noisy) values: consumers must use the mask.
+        ``"noisy"``: points = x + noise_std·ε, ε ~ N(0, I); mask_i ~ Bernoulli(1 − dropout_prob),
+        or ``~lost`` when a (n_points,) ``lost`` mask is given (bursty dropout:
+        :func:`fogpr_jax.sim.sensing.dropout_step` advances it; the rollout does).
+        ``"exact"``: points = x, mask all True. ``"camera"``: :func:`fogpr_jax.sim.camera.sense`
+        (occlusion, depth noise, pixel quantisation), mask = visible and the dropout mask above.
+        Masked-out points keep their (noisy) values: consumers must use the mask.
+
+        Args:
+          sensor: one of :data:`SENSORS`; None: the env's (``load(..., sensor=...)``).
+          camera: :class:`fogpr_jax.sim.camera.CameraParams` for ``"camera"`` (vmappable, e.g.
+            per-world poses); None: the scene's default camera.
         """
+        sensor = self.sensor if sensor is None else sensor
+        _check_sensor(sensor)
         k_n, k_d = jax.random.split(key)
         x = self.points(state)
-        x = x + params.noise_std * jax.random.normal(k_n, x.shape, x.dtype)
+        if sensor == "exact":
+            mask = jnp.ones((self.n_points,), bool)
+            fb = jnp.asarray(self.feedback_idx)
+            return Obs(points=x, mask=mask, feedback=x[fb], feedback_mask=mask[fb])
+        if sensor == "noisy":
+            x = x + params.noise_std * jax.random.normal(k_n, x.shape, x.dtype)
         if lost is None:
             mask = jax.random.uniform(k_d, (self.n_points,), x.dtype) >= params.dropout_prob
         else:
             mask = ~jnp.asarray(lost, bool).reshape(self.n_points)
+        if sensor == "camera":
+            view = camera_lib.sense_env(self, state, k_n, camera)
+            x, mask = view.points, mask & view.visible
         fb = jnp.asarray(self.feedback_idx)
         return Obs(points=x, mask=mask, feedback=x[fb], feedback_mask=mask[fb])
 
@@ -374,6 +406,11 @@ def sample_params(params: EnvParams, key: jax.Array, n: int, **ranges: tuple) ->
         else:
             out[f] = jnp.broadcast_to(base, (n,))
     return EnvParams(**out)
+
+
+def _check_sensor(sensor) -> None:
+    if sensor not in SENSORS:
+        raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
 
 
 def _check_warp_material(mat) -> None:
@@ -409,7 +446,8 @@ def _settle(m: mujoco.MjModel, seconds: float) -> np.ndarray:
 
 
 def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
-         nthread: int | None = None, max_speed: float = 50.0, max_worlds: int = 256) -> Env:
+         nthread: int | None = None, max_speed: float = 50.0, max_worlds: int = 256,
+         sensor: str = "noisy", camera=None) -> Env:
     """Build an :class:`Env` from a :class:`~fogpr_jax.sim.scenes.SceneConfig`.
 
     Args:
@@ -419,9 +457,13 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
       nthread: C rollout threads (default all cores).
       max_speed: |qvel| above which a world counts as failed [m/s].
       max_worlds: Warp only: the largest vmapped batch (contacts are preallocated for it).
+      sensor: what :meth:`Env.observe` reports by default, one of :data:`SENSORS`.
+      camera: the depth camera: a :class:`fogpr_jax.sim.camera.CameraConfig`, a mapping of its
+        fields overriding the scene's default, or None (the default, ``camera.DEFAULT_CAMERAS``).
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    _check_sensor(sensor)
     model, info, _ = scenes.build(config)
     dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
     physics0 = _settle(model, config.settle_time).astype(dtype)
@@ -435,8 +477,12 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
         from fogpr_jax.sim import robot as _robot
 
         rb = _robot.make_robot(info.gripper_home, config.control_dt)
-    return Env(name=config.name, backend=backend, config=config, info=info, model=model,
-               layout=layout, physics0=physics0, mocap0=_mocap0(model), max_speed=max_speed, robot=rb, _c=c, _warp=w)
+    env = Env(name=config.name, backend=backend, config=config, info=info, model=model,
+              layout=layout, physics0=physics0, mocap0=_mocap0(model), max_speed=max_speed, robot=rb, _c=c,
+              _warp=w, sensor=sensor)
+    cam = camera_lib.for_scene(model, info, np.asarray(env.points(env.initial_state())), config.name,
+                               camera, robot=rb, dtype=dtype)
+    return dataclasses.replace(env, camera=cam)
 
 
 _REGISTRY: dict[str, Any] = {n: None for n in scenes.SCENE_NAMES}
@@ -465,7 +511,7 @@ def _maybe_register_synthetic() -> None:
 
 
 def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None = None,
-         max_worlds: int = 256, **overrides: Any) -> Env:
+         max_worlds: int = 256, sensor: str = "noisy", camera=None, **overrides: Any) -> Env:
     """Load a registered scene by name with config overrides.
 
     Args:
@@ -475,6 +521,9 @@ def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None
       robot: drive grippers through the YuMi IK.
       nthread: C backend rollout threads (default all cores).
       max_worlds: Warp backend: largest vmapped batch (contact memory is preallocated).
+      sensor: what ``observe`` reports by default: ``"exact"``, ``"noisy"`` or ``"camera"``.
+      camera: the depth camera's settings (:class:`fogpr_jax.sim.camera.CameraConfig` or a
+        mapping of its fields; None: the scene's default).
       **overrides: :class:`~fogpr_jax.sim.scenes.SceneConfig` fields (e.g. ``count=(5, 5)``).
     """
     _maybe_register_synthetic()
@@ -482,6 +531,8 @@ def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None
         raise KeyError(f"unknown scene {name!r}; registered: {list(_REGISTRY)}")
     factory = _REGISTRY[name]
     if factory is not None:
+        if sensor != "noisy" or camera is not None:
+            overrides = dict(overrides, sensor=sensor, camera=camera)
         return factory(**overrides)
     return make(scenes.default_config(name, **overrides), backend=backend, robot=robot,
-                nthread=nthread, max_worlds=max_worlds)
+                nthread=nthread, max_worlds=max_worlds, sensor=sensor, camera=camera)

@@ -18,15 +18,23 @@ peg-in-hole spec, 6-D): a square, locally invertible map. The rolled-towel featu
 is redundant: gripper motions that rotate the chord about its midpoint leave it unchanged, and an
 interpolating GP learns those null-space motions as a non-zero command at the goal (a drift that
 the linear baseline, a least-squares fit, averages away). It follows the same contract as the MuJoCo scenes (``reset``/``step``/
-``observe``), so the rollout engine treats it as any other scene.
+``observe``), so the rollout engine treats it as any other scene, with the same sensors
+(``sensor="exact" | "noisy" | "camera"``, :data:`fogpr_jax.sim.env.SENSORS`). The rope is a
+curve without a surface, so through the camera it hides no point of its own: points are lost
+behind the grippers' boxes or out of view, and get the camera's depth noise and pixel
+quantisation.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from fogpr_jax.sim import camera as camera_lib
+from fogpr_jax.sim.env import SENSORS
 
 __all__ = ["FEATURES", "SyntheticParams", "SyntheticState", "Obs", "SyntheticEnv", "make_synthetic", "rope_points"]
 
@@ -92,6 +100,8 @@ class SyntheticEnv(NamedTuple):
     control_dt: float
     max_step: float
     start_grippers: tuple
+    sensor: str = "noisy"
+    camera: Any = None
 
     def default_params(self) -> SyntheticParams:
         return SyntheticParams()
@@ -116,16 +126,34 @@ class SyntheticEnv(NamedTuple):
         g = jnp.where(bad, state.grippers, g)
         return state._replace(grippers=g, t=state.t + 1, failed=bad)
 
-    def observe(self, state: SyntheticState, params: SyntheticParams, key, lost=None) -> Obs:
-        """Points with Gaussian noise and random dropout (lost points are masked, not NaN);
-        ``lost`` (n_points,) replaces the independent dropout draw (bursty dropout)."""
+    def observe(self, state: SyntheticState, params: SyntheticParams, key, lost=None,
+                sensor: str | None = None, camera=None) -> Obs:
+        """Points through a sensor (lost points are masked, not NaN).
+
+        ``"noisy"`` (default): Gaussian noise and random dropout; ``lost`` (n_points,) replaces
+        the independent dropout draw (bursty dropout). ``"exact"``: the true points, none lost.
+        ``"camera"``: :func:`fogpr_jax.sim.camera.sense` (``camera``: its ``CameraParams``, None:
+        the scene's), and the dropout on top.
+        """
+        sensor = self.sensor if sensor is None else sensor
+        if sensor not in SENSORS:
+            raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
         k_noise, k_drop = jax.random.split(key)
         pts = rope_points(state.grippers, params, self.n_points)
-        pts = pts + params.noise_std * jax.random.normal(k_noise, pts.shape, pts.dtype)
-        if lost is None:
-            mask = jax.random.uniform(k_drop, (self.n_points,)) >= params.dropout_prob
+        if sensor == "exact":
+            mask = jnp.ones((self.n_points,), bool)
         else:
-            mask = ~jnp.asarray(lost, bool).reshape(self.n_points)
+            if sensor == "noisy":
+                pts = pts + params.noise_std * jax.random.normal(k_noise, pts.shape, pts.dtype)
+            if lost is None:
+                mask = jax.random.uniform(k_drop, (self.n_points,)) >= params.dropout_prob
+            else:
+                mask = ~jnp.asarray(lost, bool).reshape(self.n_points)
+            if sensor == "camera":
+                cam = self.camera
+                view = camera_lib.sense(cam, cam.params if camera is None else camera, k_noise, pts,
+                                        state.grippers)
+                pts, mask = view.points, mask & view.visible
         mask = mask & jnp.all(jnp.isfinite(pts), axis=-1)
         idx = jnp.asarray(self.feedback_idx)
         return Obs(pts, mask, pts[idx], mask[idx])
@@ -139,7 +167,8 @@ FEATURES = ("two_points", "rolled_towel")
 
 
 def make_synthetic(
-    n_points: int = 16, n_feedback: int = 8, max_step: float = 0.01, feature: str = "two_points"
+    n_points: int = 16, n_feedback: int = 8, max_step: float = 0.01, feature: str = "two_points",
+    sensor: str = "noisy", camera=None,
 ) -> SyntheticEnv:
     """The synthetic rope scene.
 
@@ -149,12 +178,26 @@ def make_synthetic(
       max_step: largest gripper displacement per control step (metres).
       feature: "two_points" (positions of two interior feedback points, 6-D, the default) or
         "rolled_towel" (centroid and end-to-end distance, 4-D, redundant).
+      sensor: what ``observe`` reports by default (:data:`fogpr_jax.sim.env.SENSORS`).
+      camera: :class:`fogpr_jax.sim.camera.CameraConfig` or a mapping of its fields (None: the
+        default ``camera.DEFAULT_CAMERAS["synthetic"]``).
     """
     if n_feedback < 4 or n_feedback > n_points:
         raise ValueError(f"n_feedback must be in [4, n_points={n_points}], got {n_feedback}")
     if feature not in FEATURES:
         raise ValueError(f"feature must be one of {FEATURES}, got {feature!r}")
+    if sensor not in SENSORS:
+        raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
     idx = tuple(int(round(i * (n_points - 1) / (n_feedback - 1))) for i in range(n_feedback))
+    start = ((-0.15, 0.0, 0.3), (0.15, 0.0, 0.3))
+    rest = np.asarray(rope_points(jnp.asarray(start), SyntheticParams(), n_points))
+    verts, tris = camera_lib.box_mesh((0.012, 0.012, 0.012))  # the MuJoCo scenes' gripper box
+    grip = camera_lib.Mesh(np.concatenate([verts, verts]), np.concatenate([tris, tris + len(verts)]),
+                           np.repeat(np.arange(2, dtype=np.int32), len(verts)))
+    cam = camera_lib.make(camera_lib.resolve_config("synthetic", camera), n_points=n_points,
+                          triangles=np.zeros((0, 3), np.int32), gripper_mesh=grip,
+                          lookat=rest[list(idx)].mean(0), rest_points=rest, rest_grippers=np.asarray(start),
+                          dtype=rest.dtype)
     return SyntheticEnv(
         name="synthetic",
         n_grippers=2,
@@ -168,5 +211,7 @@ def make_synthetic(
         ),
         control_dt=1.0 / 30.0,
         max_step=max_step,
-        start_grippers=((-0.15, 0.0, 0.3), (0.15, 0.0, 0.3)),
+        start_grippers=start,
+        sensor=sensor,
+        camera=cam,
     )
