@@ -225,6 +225,11 @@ register_section(Section("tracker", "tracker", {}, params_class="fogpr_jax.featu
 register_section(Section("env", "env", {
     "overrides": Field(dict, {}, doc="scene overrides (grid size, ...) passed to the scene builder",
                        axis=False),
+    "sensor": Field(str, "noisy", choices="fogpr_jax.sim.env:SENSORS",
+                    doc="what the controller's tracker observes (fogpr_jax.sim.env.SENSORS): exact "
+                        "points; noisy (env.noise_std [m], env.dropout_prob, env.dropout_burst "
+                        "[frames]); camera (fogpr_jax.sim.camera: occlusion, depth noise "
+                        "sigma_z [m] ~ z^2, pixel quantisation; dropout on top)"),
 }))
 
 

@@ -28,13 +28,14 @@ DEFAULT_TOL = {"rolled_towel": 5e-3, "plastic_sheet": 5e-3, "peg_in_hole": 5e-3,
 
 
 def build_env(structural: Mapping[str, Any]):
-    """The scene named by ``task`` on ``backend`` with ``env.overrides``."""
+    """The scene named by ``task`` on ``backend`` with ``env.overrides`` and ``env.sensor``."""
     overrides = dict(structural.get("env", {}).get("overrides", {}) or {})
+    sensor = structural.get("env", {}).get("sensor") or "noisy"
     task = structural["task"]
     if task == "synthetic":
-        return sim.load(task, **overrides)
+        return sim.load(task, sensor=sensor, **overrides)
     return sim.load(task, backend=structural.get("backend", "c"), robot=bool(structural.get("robot", False)),
-                    **overrides)
+                    sensor=sensor, **overrides)
 
 
 def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
