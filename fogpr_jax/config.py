@@ -225,6 +225,11 @@ register_section(Section("tracker", "tracker", {}, params_class="fogpr_jax.featu
 register_section(Section("env", "env", {
     "overrides": Field(dict, {}, doc="scene overrides (grid size, ...) passed to the scene builder",
                        axis=False),
+    "sensor": Field(str, "noisy", choices="fogpr_jax.sim.env:SENSORS",
+                    doc="what the controller's tracker observes (fogpr_jax.sim.env.SENSORS): exact "
+                        "points; noisy (env.noise_std [m], env.dropout_prob, env.dropout_burst "
+                        "[frames]); camera (fogpr_jax.sim.camera: occlusion, depth noise "
+                        "sigma_z [m] ~ z^2, pixel quantisation; dropout on top)"),
 }))
 
 
@@ -334,7 +339,9 @@ def _load(path: Path, seen: tuple) -> dict:
 
 
 def default_config() -> dict:
-    """The embedded default config (``fogpr run`` with no CONFIG): a small synthetic sweep."""
+    """The embedded default config (``fogpr run`` with no CONFIG, ``fogpr_jax/default_config.yaml``):
+    a small FO-GPR sweep (σ_RBF × η, 4 seeds, 100 steps) on the peg-in-hole task with stretchable
+    fabric, into ``results/quickstart``."""
     text = resources.files("fogpr_jax").joinpath("default_config.yaml").read_text()
     return load_yaml(text)
 
