@@ -33,7 +33,9 @@ model:
   linear_lr: 0.3
   linear_eps: 1.0
 controller:
-  eta: 0.2
+  # Gain 0.3 (was 0.2): on the tuning seeds 0-7 noisy peg-in-hole stretchable 1/8 -> 3/8, plastic
+  # sheet clean 2/8 -> 3/8 (median final/initial error 0.17 -> 0.06), rolled towel noisy 7/8 both.
+  eta: 0.3
   max_speed: 0.01
   # Exploration noise below the 5 mm tolerance at the goal (steady-state std
   # ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)).
@@ -60,9 +62,12 @@ tracker:
   # millimetres per frame); the filter's main job here is holding lost points.
   accel_std: 5.0e-3
   init_vel_std: 1.0e-2
-  # Lost points follow their seen neighbours' motion for up to 10 frames, then their features
+  # Lost points follow their seen neighbours' motion for up to 30 frames, then their features
   # are invalid and the controller waits (zero command: the quasi-static object stays put).
-  max_age: 10
+  # With 10 frames a 25-point centroid was invalid on ~25 % of the steps under 10 % dropout in
+  # bursts of 5 (one of 25 points is then always near its limit); 30: plastic sheet noisy,
+  # seeds 0-7, invalid steps 317 -> 43, median final/initial error 0.29 -> 0.15.
+  max_age: 30
   lost_velocity: 0.0
   neighbour_motion: 1.0
   command_model: 0.0
