@@ -1,5 +1,6 @@
 # The physics-free synthetic rope (fogpr_jax.sim.synthetic): fast, for development and CI-size
-# studies. The embedded default of `fogpr run` (fogpr_jax/default_config.yaml) is a small version.
+# studies. (The embedded default of `fogpr run`, fogpr_jax/default_config.yaml, is a small sweep on
+# peg-in-hole with stretchable fabric, not this scene.)
 name: synthetic
 task: synthetic
 backend: c
