@@ -110,6 +110,7 @@ def test_dry_run_prints_the_plan_and_builds_and_writes_nothing(cfg_file, tmp_pat
     assert "2 structural combo(s) x 36 rollouts = 72 rollouts in 16 chunks of <= 5" in text
 
 
+@pytest.mark.slow
 def test_report_writes_markdown_and_figures(cfg_file, tmp_path, capsys):
     out = tmp_path / "r"
     assert cli.main(["sweep", str(cfg_file), "--out", str(out), "--no-progress"],
@@ -132,6 +133,7 @@ def test_missing_task_builder_gets_a_clear_error(cfg_file, tmp_path, monkeypatch
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_console_entry_point_lists_the_commands():
     p = subprocess.run([sys.executable, "-m", "fogpr_jax.cli", "--help"], capture_output=True,
                        text=True, timeout=120)
@@ -277,6 +279,7 @@ def _sigint_after(cfg_file, out: Path, n_chunks: int, cancellable: bool, twice: 
 
 
 @pytest.mark.parametrize("n_chunks", [0, 2])
+@pytest.mark.slow
 def test_sigint_stops_within_a_step_keeps_finished_chunks_and_exits_130(cfg_file, tmp_path,
                                                                         n_chunks):
     out = tmp_path / "r"
@@ -295,6 +298,7 @@ def test_sigint_stops_within_a_step_keeps_finished_chunks_and_exits_130(cfg_file
         np.testing.assert_array_equal(got[k], ref[k], err_msg=k)
 
 
+@pytest.mark.slow
 def test_sigint_during_a_chunk_that_cannot_be_cancelled_keeps_that_chunk(cfg_file, tmp_path):
     out = tmp_path / "r"
     rc, waited, before, err = _sigint_after(cfg_file, out, 1, cancellable=False)
@@ -304,6 +308,7 @@ def test_sigint_during_a_chunk_that_cannot_be_cancelled_keeps_that_chunk(cfg_fil
     assert load_results(out).num_rows == 5 + 4  # 3 sigma x 3 seeds in chunks of 5
 
 
+@pytest.mark.slow
 def test_a_second_sigint_quits_at_once_without_writing_the_chunk_in_flight(cfg_file, tmp_path):
     out = tmp_path / "r"
     rc, waited, before, err = _sigint_after(cfg_file, out, 1, cancellable=False, twice=True)
@@ -351,8 +356,11 @@ def test_run_prints_what_each_metric_means_and_its_unit(cfg_file, tmp_path, caps
 # report --x/--y/--facet, dry-run estimate.
 
 
-@pytest.mark.parametrize("flag, key", [("--x", "model.sigma_n"), ("--y", "eta"),
-                                       ("--facet", "model.capacity")])
+@pytest.mark.parametrize("flag, key", [
+    ("--x", "model.sigma_n"),
+    pytest.param("--y", "eta", marks=pytest.mark.slow),
+    pytest.param("--facet", "model.capacity", marks=pytest.mark.slow),
+])
 def test_report_with_a_key_that_is_not_an_axis_names_the_valid_axes(cfg_file, tmp_path, capsys,
                                                                     flag, key):
     out = tmp_path / "r"
@@ -420,6 +428,7 @@ def _render(tmp_path, *args):
                           env=env, capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_render_with_no_output_writes_under_results_renders_not_docs_images(tmp_path):
     import hashlib
 

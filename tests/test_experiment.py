@@ -17,6 +17,7 @@ def _structural(**kw):
     return s
 
 
+@pytest.mark.slow
 def test_build_fn_runs_the_rollout_the_config_names():
     s = _structural()
     task = experiment.build_fn(s)

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # each experiment script runs once
+
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 

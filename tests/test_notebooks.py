@@ -37,6 +37,7 @@ def _execute(path: Path, results: Path | None, monkeypatch) -> "nbformat.Noteboo
     return nb
 
 
+@pytest.mark.slow
 def test_analysis_notebook_draws_the_sweeps_figures_and_matches_the_closed_form(results_dir,
                                                                                 monkeypatch):
     nb = _execute(NOTEBOOKS / "analysis.ipynb", results_dir, monkeypatch)
@@ -57,6 +58,7 @@ def test_analysis_notebook_draws_the_sweeps_figures_and_matches_the_closed_form(
     assert "- `final_error` [m (positions of two rope points)]:" in legend
 
 
+@pytest.mark.slow
 def test_the_notebook_reads_what_fogpr_run_writes_by_default(tmp_path, monkeypatch):
     """The quick start, then the notebook with no FOGPR_RESULTS: one layout, no path to edit."""
     import shutil

@@ -34,6 +34,7 @@ def fogpr_results(env, keys):
     return ro, p, rollout.batched(ro, None)(p, keys)
 
 
+@pytest.mark.slow
 def test_the_fogpr_controller_reaches_reachable_goals_on_most_seeds(fogpr_results):
     _, _, (m, trace) = fogpr_results
     assert float(m.success.mean()) >= 0.9
@@ -43,6 +44,7 @@ def test_the_fogpr_controller_reaches_reachable_goals_on_most_seeds(fogpr_result
     assert float(jnp.median(jnp.linalg.norm(trace.dp[:, -1], axis=-1))) < 1e-4
 
 
+@pytest.mark.slow
 def test_online_fogpr_beats_offline_gpr_near_the_goal(env, keys, fogpr_results):
     _, _, (online, _) = fogpr_results
     ro = _rollout(env, "offline_gpr", max_capacity=100)
@@ -52,6 +54,7 @@ def test_online_fogpr_beats_offline_gpr_near_the_goal(env, keys, fogpr_results):
     assert float(jnp.median(offline.final_error)) > 10 * float(jnp.median(online.final_error))
 
 
+@pytest.mark.slow
 def test_the_linear_baseline_is_sensitive_to_its_learning_rate(env, keys, fogpr_results):
     _, _, (fo, _) = fogpr_results
     ro = _rollout(env, "linear")
@@ -67,6 +70,7 @@ def test_the_linear_baseline_is_sensitive_to_its_learning_rate(env, keys, fogpr_
     assert float(fo.success.mean()) > success.max()
 
 
+@pytest.mark.slow
 def test_a_seed_fully_determines_a_rollout_and_batched_equals_unbatched(fogpr_results, keys):
     ro, p, (m, trace) = fogpr_results
     run = jax.jit(ro.run)
@@ -81,6 +85,7 @@ def test_a_seed_fully_determines_a_rollout_and_batched_equals_unbatched(fogpr_re
         np.testing.assert_allclose(a, b[3], rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_world_that_blows_up_is_reported_failed_and_leaves_the_others_alone(env, keys):
     ro = _rollout(env, "fogpr", max_capacity=30)
     p = ro.default_params()
@@ -106,6 +111,7 @@ def test_bad_rollout_settings_are_rejected_by_name(env):
                              n_steps=10, tol=TOL)
 
 
+@pytest.mark.slow
 def test_mirror_learning_removes_the_null_space_drift_on_a_redundant_task(keys):
     """Rolled-towel features (4-D) of 6-D grippers: the interpolating GP learns null-space
     motions as a command at dx = 0 that feeds itself; learning (-dx, -dp) too makes it vanish."""

@@ -21,6 +21,8 @@ import pytest
 
 from fogpr_jax import config, experiment, features, gp, rollout, sim
 
+pytestmark = pytest.mark.slow  # physics rollouts of every scene
+
 SEEDS = 4
 
 # scene -> (coarse-grid overrides, mirror, steps, required median shrink final/initial,

@@ -211,6 +211,7 @@ print(json.dumps({"n_devices": res.n_devices, "shards": len(x.sharding.device_se
 """
 
 
+@pytest.mark.slow
 def test_sharding_over_4_fake_cpu_devices_gives_the_same_results_as_one(tmp_path, full_run):
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
@@ -243,6 +244,7 @@ print(json.dumps({"pid": jax.process_index(), "count": jax.process_count(), "cal
 """
 
 
+@pytest.mark.slow
 def test_two_jax_distributed_processes_split_the_sweep_and_match_one_process(tmp_path, full_run):
     import socket
 

@@ -20,6 +20,7 @@ def _params(**ctrl):
     return ServoParams(gp.GPParams(capacity=20), ControlParams(**ctrl))
 
 
+@pytest.mark.slow
 def test_a_step_learns_the_last_move_then_commands_the_mean_at_the_scaled_query(model, rng):
     ctrl = servo(model, 2, sample=False)
     p = _params(eta=0.3, dx_scale=0.01, dp_scale=0.02, max_speed=10.0)
@@ -40,6 +41,7 @@ def test_a_step_learns_the_last_move_then_commands_the_mean_at_the_scaled_query(
     assert int(s.model.count) == 1
 
 
+@pytest.mark.slow
 def test_commands_are_saturated_per_gripper(model):
     ctrl = servo(model, 2, sample=False)
     p = _params(max_speed=0.01, warmup_steps=1, warmup_scale=1.0)  # warm-up: huge random moves
@@ -48,6 +50,7 @@ def test_commands_are_saturated_per_gripper(model):
     np.testing.assert_allclose(norms, 0.01, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_lost_features_neither_teach_the_model_nor_move_the_grippers(model, rng):
     ctrl = servo(model, 2, sample=False)
     p = _params(warmup_steps=5, warmup_scale=0.001)
@@ -63,6 +66,7 @@ def test_lost_features_neither_teach_the_model_nor_move_the_grippers(model, rng)
     assert np.all(np.isfinite(s3.x_prev))
 
 
+@pytest.mark.slow
 def test_warmup_moves_have_the_configured_scale_and_then_stop(model):
     ctrl = servo(model, 2, sample=False)
     p = _params(warmup_steps=1, warmup_scale=0.002, max_speed=1.0)
@@ -75,6 +79,7 @@ def test_warmup_moves_have_the_configured_scale_and_then_stop(model):
     np.testing.assert_allclose(dp, 0.0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_exploration_noise_is_explore_scale_times_the_predictive_std(model):
     ctrl = servo(model, 2, sample=True)
     p = _params(explore_scale=0.003, max_speed=1.0)
@@ -85,6 +90,7 @@ def test_exploration_noise_is_explore_scale_times_the_predictive_std(model):
     assert abs(float(jnp.std(dps)) - 0.003 * float(jnp.sqrt(var))) < 1.5e-4
 
 
+@pytest.mark.slow
 def test_jit_and_plain_steps_agree(model, rng):
     ctrl = servo(model, 2)
     p = _params()

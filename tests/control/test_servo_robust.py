@@ -30,6 +30,7 @@ def _trained(model, rng, n=30):
     return s, J
 
 
+@pytest.mark.slow
 def test_the_trust_region_keeps_a_far_query_where_the_model_has_data(model, rng):
     ms, J = _trained(model, rng)
     far = 8.0 * np.ones(DX) / 2.0  # |q| = 8 model units: far outside the stored |dx| <~ 1
@@ -65,6 +66,7 @@ def _plant_run(ctrl, p, steps):
     return s
 
 
+@pytest.mark.slow
 def test_small_moves_accumulate_into_pairs_of_at_least_min_learn_step(model):
     ctrl = servo(model, 2, sample=False)
     # warm-up moves of ~0.5 mm per gripper: one-step pairs would be below the 1 mm gate

@@ -44,6 +44,7 @@ def test_centroid_of_a_known_set_ignores_masked_and_nan_points():
     assert not bool(ok) and np.all(np.asarray(c) == 0)
 
 
+@pytest.mark.slow
 def test_pair_distance_is_five_for_a_3_4_5_triangle_and_invalid_when_zero_or_lost():
     pts = np.array([[1.0, 1, 1], [4.0, 5, 1], [1.0, 1, 1]])
     d, ok = F.pair_distance(pts, np.ones(3, bool), (0, 1))
@@ -98,6 +99,7 @@ def test_cube_vertices_are_isotropic_with_surface_variation_one_third():
     assert bool(ok) and float(s) == pytest.approx(1 / 3, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_sphere_normals_are_radial_and_face_a_viewpoint_at_the_centre(jitted):
     # Fibonacci sphere: near-uniform, so each kNN patch is nearly symmetric about its point.
     n = 400
@@ -117,6 +119,7 @@ def test_sphere_normals_are_radial_and_face_a_viewpoint_at_the_centre(jitted):
 
 
 @pytest.mark.parametrize("kind", ["knn", "radius", "adaptive"])
+@pytest.mark.slow
 def test_covariance_surface_variation_and_normals_match_a_numpy_loop(kind, jitted, rng):
     cov, sv, nrm = jitted
     pts = ref.sheet(rng, n=90)
@@ -159,6 +162,7 @@ def test_closed_form_eigh3_matches_lapack_on_random_and_planar_matrices(rng):
     np.testing.assert_allclose(np.abs(np.sum(np.asarray(n) * vec_ref[:, :, 0], 1))[good], 1.0, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_fewer_than_three_valid_neighbours_gives_an_invalid_finite_value(jitted):
     cov, sv, nrm = jitted
     pts = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1, 0], [5.0, 5, 5]])

@@ -54,6 +54,7 @@ def test_specs_are_hashable_values_that_compare_by_type_and_content():
 
 
 @pytest.mark.parametrize("name", ["rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding"])
+@pytest.mark.slow
 def test_jit_vmap_and_plain_calls_agree(name, specs, compute, batch):
     pts, mask = batch
     spec = specs[name]
@@ -93,6 +94,7 @@ def test_lost_points_give_invalid_flags_and_finite_values(specs, compute, batch)
         assert not bool(ok) and np.all(np.asarray(x) == 0)
 
 
+@pytest.mark.slow
 def test_float32_in_float32_out(specs, compute, batch):
     pts, mask = batch[0][0].astype(np.float32), batch[1][0]
     for spec in specs.values():

@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from fogpr_jax import features as F
 from fogpr_jax.features.tracker import TrackerParams, steady_state_std, tracker_init, tracker_step
@@ -28,6 +29,7 @@ def _run(params, pts, masks):
     return jax.jit(lambda s, a, b: jax.lax.scan(f, s, (a, b)))(tracker_init(pts.shape[1]), pts, masks)
 
 
+@pytest.mark.slow
 def test_tracker_error_on_a_noisy_random_acceleration_trajectory_matches_the_riccati_solution():
     # Truth follows the filter's own model (white acceleration q), observed with noise r.
     rng = np.random.default_rng(0)
@@ -47,6 +49,7 @@ def test_tracker_error_on_a_noisy_random_acceleration_trajectory_matches_the_ric
     assert bool(np.asarray(fresh).all())
 
 
+@pytest.mark.slow
 def test_a_lost_point_is_predicted_at_constant_velocity_and_goes_stale_after_max_age():
     T, N = 40, 3
     v = np.array([1e-3, -2e-3, 5e-4])
@@ -66,6 +69,7 @@ def test_a_lost_point_is_predicted_at_constant_velocity_and_goes_stale_after_max
     np.testing.assert_allclose(np.asarray(est_h)[25:, 1], np.asarray(est_h)[24, 1] + 0 * truth[25:, 1], atol=1e-15)
 
 
+@pytest.mark.slow
 def test_never_seen_points_are_not_fresh_and_the_disabled_tracker_passes_through():
     z = jnp.ones((2, 3))
     s = tracker_init(2)
@@ -77,6 +81,7 @@ def test_never_seen_points_are_not_fresh_and_the_disabled_tracker_passes_through
     np.testing.assert_array_equal(est_off[1], 2 * z[1])
 
 
+@pytest.mark.slow
 def test_the_tracker_vmaps_over_worlds():
     rng = np.random.default_rng(1)
     z = jnp.asarray(rng.normal(size=(4, 5, 3)))

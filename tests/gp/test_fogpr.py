@@ -87,6 +87,7 @@ def test_rank2_fogpr_is_exact_when_well_conditioned_and_its_drift_is_reported(
 
 
 @pytest.mark.parametrize("sigma_n, bound", [(0.1, 1e-8), (0.03, 1e-5), (0.01, 3e-3)])
+@pytest.mark.slow
 def test_rank2_drift_vs_exact_algebra_stays_bounded_over_20000_replacements(stream, oracle, sigma_n, bound):
     # The rank-2 form loses digits in the 2x2 capacitance at every replacement (worse as sigma_n
     # shrinks), but the error must not accumulate along the stream: it stays below a bound set
@@ -132,6 +133,7 @@ def test_A_inv_is_the_inverse_of_the_stored_gram_and_empty_slots_are_zero(stream
     np.testing.assert_allclose(np.asarray(ref.rowsum), np.asarray(state.rowsum), rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_runtime_capacity_equals_a_model_built_with_that_static_capacity(stream):
     X, Y = stream(200, step=0.1)
     big, small = gp.fogpr(max_capacity=60, dim_x=D, dim_y=P), gp.fogpr(max_capacity=25, dim_x=D, dim_y=P)
@@ -147,6 +149,7 @@ def test_runtime_capacity_equals_a_model_built_with_that_static_capacity(stream)
         np.testing.assert_allclose(vb, vs, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_vmap_over_params_equals_separate_runs_without_recompiling(stream, count_compiles):
     model = gp.fogpr(max_capacity=40, dim_x=D, dim_y=P)
     run = scan_runner(model)

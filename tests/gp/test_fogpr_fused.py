@@ -33,6 +33,7 @@ def fused_stream(request, stream):
     return request.param, model, params, (X, Y, Q), (sf, mf, vf), (s2, m2, v2)
 
 
+@pytest.mark.slow
 def test_fused_prediction_equals_the_exact_gp_on_the_kept_points(fused_stream, oracle):
     rep, model, params, (X, Y, Q), (sf, mf, vf), _ = fused_stream
     # Replay the first t steps and compare step t's fused output with the exact posterior.

@@ -29,6 +29,7 @@ def brute_contribution(state, params):
 
 
 @pytest.mark.parametrize("kind", ["max_rowsum", "oldest", "min_contribution"])
+@pytest.mark.slow
 def test_each_full_step_replaces_the_brute_force_choice(kind, stream, oracle):
     exact_from_state = oracle
     model = gp.fogpr(max_capacity=M, dim_x=D, dim_y=P, forgetting=kind)
@@ -59,6 +60,7 @@ def test_each_full_step_replaces_the_brute_force_choice(kind, stream, oracle):
         np.testing.assert_array_equal(got, X[-M:])
 
 
+@pytest.mark.slow
 def test_a_custom_criterion_callable_is_used():
     model = gp.fogpr(max_capacity=4, dim_x=2, dim_y=1, forgetting=lambda s, p: np.int32(2))
     params = gp.GPParams(capacity=4, sigma_n=0.1)

@@ -56,6 +56,7 @@ def tree_equal(a, b):
 
 
 @pytest.mark.parametrize("sigma_rbf, sigma_n", [(0.6, 0.05), (0.3, 0.01), (1.5, 0.2)])
+@pytest.mark.slow
 def test_evidence_gradient_from_the_stored_inverse_equals_autodiff_and_finite_differences(
     stream, sigma_rbf, sigma_n
 ):
@@ -88,6 +89,7 @@ def test_evidence_equals_sklearns_log_marginal_likelihood_at_a_fixed_theta(strea
     np.testing.assert_allclose(ours, ref.log_marginal_likelihood_value_, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_converged_hyperparameters_reach_sklearns_log_marginal_likelihood(stream):
     X, Y = noisy_stream(stream, 120, 0.03, step=0.05, seed=2)
     model = gp.fogpr(max_capacity=120, dim_x=D, dim_y=P)
@@ -108,6 +110,7 @@ def test_converged_hyperparameters_reach_sklearns_log_marginal_likelihood(stream
 
 
 @pytest.mark.parametrize("fused", [False, True])
+@pytest.mark.slow
 def test_after_online_adaptation_the_state_predicts_as_an_exact_gp_with_the_learned_values(
     stream, oracle, fused
 ):
@@ -141,6 +144,7 @@ def test_after_online_adaptation_the_state_predicts_as_an_exact_gp_with_the_lear
         np.testing.assert_allclose(np.asarray(ref.A_inv), np.asarray(s.A_inv), rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_sigma_n_learned_online_recovers_the_known_noise_within_20_percent(stream):
     model = gp.fogpr(max_capacity=300, dim_x=D, dim_y=P)
     params = gp.GPParams(hyper_every=10)  # paper start: σ_RBF 0.6, σ_n 1e-3
@@ -151,6 +155,7 @@ def test_sigma_n_learned_online_recovers_the_known_noise_within_20_percent(strea
         assert abs(float(s.sigma_n) / noise - 1) < 0.2, (noise, float(s.sigma_n))
 
 
+@pytest.mark.slow
 def test_zero_interval_leaves_the_state_bitwise_equal_to_fixed_hyperparameters(
     stream, monkeypatch
 ):
@@ -194,6 +199,7 @@ def test_adaptive_update_does_not_recompile_on_the_second_call(stream, count_com
     assert n_adapt[0] == 0
 
 
+@pytest.mark.slow
 def test_vmap_over_worlds_and_params_equals_separate_runs_and_reports_learned_values(stream):
     model = gp.fogpr(max_capacity=40, dim_x=D, dim_y=P)
     rows = [gp.GPParams(capacity=40, sigma_n=0.01, hyper_every=0),
@@ -251,6 +257,7 @@ def test_under_vmap_the_factorisation_stays_inside_a_branch():
         assert sites and all(sites)
 
 
+@pytest.mark.slow
 def test_clips_to_the_bounds_are_counted_and_hold_the_values():
     model = gp.fogpr(max_capacity=30, dim_x=D, dim_y=P)
     r = np.random.default_rng(6)

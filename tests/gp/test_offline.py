@@ -3,10 +3,12 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from fogpr_jax import gp
 
 
+@pytest.mark.slow
 def test_offline_model_freezes_after_learn_until_updates(stream):
     base = gp.fogpr(max_capacity=20, dim_x=6, dim_y=6)
     model = gp.offline(base)

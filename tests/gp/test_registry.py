@@ -16,6 +16,7 @@ STATIC = {
 
 
 @pytest.mark.parametrize("kind", sorted(gp.KINDS))
+@pytest.mark.slow
 def test_model_kind_runs_in_scan_under_vmap_with_integer_counters(kind):
     model = gp.make(kind, **STATIC[kind])
     assert (model.dim_x, model.dim_y) == (3, 2) and kind.split("_")[0] in model.name

@@ -9,7 +9,7 @@ from fogpr_jax import sim
 from fogpr_jax.sim import backends
 
 pytest.importorskip("warp")
-pytestmark = pytest.mark.warp
+pytestmark = [pytest.mark.warp, pytest.mark.slow]  # MJX-Warp compiles on the CPU
 
 # float32 MJX-Warp vs float64 C, 10-12 control steps (50-60 physics steps): measured 3e-8 m for
 # the hanging fabric and 1.2e-8 m for the towel dragged over the table (flex-plane contacts);

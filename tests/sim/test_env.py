@@ -41,6 +41,7 @@ def rollouts(small_c_envs):
 
 
 @pytest.mark.parametrize("name", sim.SCENE_NAMES)
+@pytest.mark.slow
 def test_every_scene_resets_and_steps_200_random_actions_without_nan(rollouts, name):
     env, s0, s, pts = rollouts[name]
     assert pts.shape == (200, B, env.n_points, 3)
@@ -125,6 +126,7 @@ def test_bend_scale_scales_only_the_bending_stiffness(small_c_envs):
     np.testing.assert_array_equal(scaled.flex_stiffness, env.model.flex_stiffness)
 
 
+@pytest.mark.slow
 def test_vmapped_batch_equals_each_world_alone(small_c_envs):
     env = small_c_envs["rolled_towel"]
     p = env.default_params()
@@ -216,6 +218,7 @@ def test_towel_and_sheet_bend_without_stretching_when_ends_are_pushed_together(s
     assert _max_strain(env, s0, s) < 0.02
 
 
+@pytest.mark.slow
 def test_noise_and_dropout_have_the_configured_statistics(small_c_envs):
     env = small_c_envs["towel_folding"]
     params = env.default_params()._replace(noise_std=jnp.asarray(0.01), dropout_prob=jnp.asarray(0.3))
@@ -261,6 +264,7 @@ def test_a_non_finite_world_is_flagged_and_frozen_while_others_run_on(small_c_en
     np.testing.assert_allclose(np.asarray(s2.physics[0]), np.asarray(alone.physics), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_goals_are_random_by_seed_and_reached_by_the_scripted_motion(small_c_envs):
     env = small_c_envs["rolled_towel"]
     p = env.default_params()
@@ -290,6 +294,7 @@ def test_unknown_scene_and_override_raise_clear_errors():
         sim.load("rolled_towel", backend="gpu")
 
 
+@pytest.mark.slow
 def test_feature_kwargs_build_the_features_layers_specs(rollouts):
     """Cross-layer check (tests only; sim never imports features): the env's feature name and
     kwargs make a valid spec whose features of the observed feedback points are finite."""

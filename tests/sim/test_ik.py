@@ -75,6 +75,7 @@ def _c_kin(m, q):
     return [np.array(x) for x in (p, R, Jp, Jr)]
 
 
+@pytest.mark.slow
 def test_mjx_kinematics_and_jacobians_match_mujoco_c(setup, kin_batch, rng):
     m, _, _ = setup
     Q = rng.uniform(yumi.JOINT_LOWER, yumi.JOINT_UPPER, size=(6, 14))
@@ -85,6 +86,7 @@ def test_mjx_kinematics_and_jacobians_match_mujoco_c(setup, kin_batch, rng):
             np.testing.assert_allclose(got[i], want, atol=ATOL64)
 
 
+@pytest.mark.slow
 def test_ik_reaches_reachable_targets_holding_orientation(setup, servo, rng):
     m, mm, robot = setup
     # reachable by construction: TCP poses of configurations near home, inside the limits
@@ -107,6 +109,7 @@ def test_ik_reaches_reachable_targets_holding_orientation(setup, servo, rng):
             assert np.rad2deg(ang) < 0.5
 
 
+@pytest.mark.slow
 def test_one_step_moves_by_dp_and_keeps_the_current_orientation(setup, step_batch, rng):
     m, _, _ = setup
     Q = yumi.home_qpos() + rng.uniform(-0.3, 0.3, size=(B, 14))
@@ -121,6 +124,7 @@ def test_one_step_moves_by_dp_and_keeps_the_current_orientation(setup, step_batc
         np.testing.assert_allclose(R1, R0, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_unreachable_targets_keep_joints_inside_limits_and_speed(setup, servo):
     robot = setup[2]
     params = ik.IKParams(speed_scale=0.5)
@@ -141,6 +145,7 @@ def test_unreachable_targets_keep_joints_inside_limits_and_speed(setup, servo):
     assert np.any(np.isclose(qtraj, lo) | np.isclose(qtraj, hi))
 
 
+@pytest.mark.slow
 def test_jit_of_one_and_vmap_of_many_agree(setup, step_batch, rng):
     _, mm, robot = setup
     Q = yumi.home_qpos() + rng.uniform(-0.2, 0.2, size=(B, 14))
@@ -154,6 +159,7 @@ def test_jit_of_one_and_vmap_of_many_agree(setup, step_batch, rng):
         np.testing.assert_allclose(tb[b], t1, atol=ATOL64)
 
 
+@pytest.mark.slow
 def test_params_vmap_sweeps_without_recompiling(setup, rng):
     _, mm, robot = setup
     q = jnp.asarray(yumi.home_qpos())
@@ -171,6 +177,7 @@ def test_params_vmap_sweeps_without_recompiling(setup, rng):
 
 
 @pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+@pytest.mark.slow
 def test_scan_carry_keeps_the_dtype_of_q_under_x64(setup, servo, dtype):
     assert jax.config.read("jax_enable_x64")
     q0 = jnp.tile(jnp.asarray(yumi.home_qpos(), dtype), (B, 1))

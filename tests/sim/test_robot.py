@@ -9,6 +9,7 @@ import pytest
 from fogpr_jax import sim
 
 ik = pytest.importorskip("fogpr_jax.sim.ik")
+pytestmark = pytest.mark.slow  # the robot's IK compiles for minutes
 from fogpr_jax.sim import yumi  # noqa: E402
 
 

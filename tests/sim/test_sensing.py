@@ -36,6 +36,7 @@ def _bursts(traj):
 
 
 @pytest.mark.parametrize("p,burst", [(0.1, 5.0), (0.3, 8.0)])
+@pytest.mark.slow
 def test_bursty_dropout_has_the_configured_lost_fraction_and_mean_burst_length(p, burst):
     traj = _chain(p, burst)
     frac = traj.mean()
@@ -60,6 +61,7 @@ def test_burst_length_one_or_less_is_independent_dropout():
     assert (a * b).mean() / rho_b.var() > 0.7  # 1 - 1/6 - p/(L(1-p)) ≈ 0.79
 
 
+@pytest.mark.slow
 def test_the_chain_is_pure_and_vmaps_over_worlds():
     keys = jax.random.split(jax.random.PRNGKey(1), 3)
     lost = jnp.zeros((3, N), bool)

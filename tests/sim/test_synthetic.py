@@ -52,6 +52,7 @@ def test_step_moves_the_grippers_and_a_nonfinite_world_is_frozen_and_failed():
     np.testing.assert_array_equal(after.grippers, s1.grippers)
 
 
+@pytest.mark.slow
 def test_observation_noise_and_dropout_have_the_configured_statistics():
     env = make_synthetic(n_points=200, n_feedback=8)
     p = env.default_params()._replace(noise_std=0.01, dropout_prob=0.3)
