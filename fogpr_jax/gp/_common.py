@@ -36,6 +36,10 @@ class Model(NamedTuple):
     # ``check(params) -> params``: refuse concrete values this model cannot use (ValueError
     # naming the field); the model's functions call it when called from Python.
     check: Callable | None = None
+    # ``specialize(params) -> Model``: the same model (same state layout, same results) with
+    # the branches that these concrete params never take compiled out, e.g. FO-GPR without
+    # its hyperparameter-adaptation branch when ``params.hyper_every == 0``. None: itself.
+    specialize: Callable | None = None
 
 
 def update_predict(model: Model, state, params: GPParams, dx, dp, dx_q):

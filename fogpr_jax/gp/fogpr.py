@@ -65,7 +65,7 @@ from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.forgetting import get_forgetting
 from fogpr_jax.gp.kernels import rbf_vector
 from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
-from fogpr_jax.gp.params import GPParams
+from fogpr_jax.gp.params import GPParams, _concrete
 
 __all__ = ["FOGPRState", "fogpr", "refactor", "adapt_hyper", "REPLACEMENTS"]
 
@@ -128,8 +128,14 @@ def _materialize(live, *vecs):
 
 
 def _matvec2(A, R):
-    """A @ R, R (M, 2): the fused step's one read of A (module-level so benchmarks can swap it)."""
-    return A @ R
+    """A @ R for R (M, 2): the fused step's one read of A (module-level so benchmarks can swap it).
+
+    Written as (Rᵀ A)ᵀ (A is symmetric): the caller takes rows of the transpose, so XLA emits a
+    (2, M) = (2, M)·(M, M) product, which on CPU reads A once at about the cost of one matvec;
+    the (M, M)·(M, 2) form (which XLA also merges two matvecs A r_1, A r_2 into) went through a
+    general matrix product 4-6x slower.
+    """
+    return (R.T @ A).T
 
 
 def _rank_update(A, live, *pairs):
@@ -150,6 +156,7 @@ def fogpr(
     optimizer: optax.GradientTransformation | None = None,
     dtype=jnp.float64,
     hyper_optimizer: optax.GradientTransformation | None = None,
+    online_hyper: bool = True,
 ) -> Model:
     """Build an FO-GPR model with static shapes.
 
@@ -165,9 +172,14 @@ def fogpr(
       hyper_optimizer: optax transformation for θ = (log σ_RBF, log σ_n), built with rate 1
         (``params.hyper_lr`` scales it); default ``optax.adam(1.0)``. Its state starts fresh
         at each adaptation. Used only while ``params.hyper_every`` > 0.
+      online_hyper: compile the adaptation branch (default). False leaves it out (smaller,
+        faster executable, ~100 KB instead of ~7 MB of scratch memory at M = 300) and then
+        refuses ``params.hyper_every > 0``; ``model.specialize(params)`` picks this variant
+        for params with ``hyper_every == 0``.
 
     Returns:
-      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict, check)``. Called
+      ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict, check,
+      specialize)``. Called
       from Python, each function first checks the params' concrete values
       (:meth:`GPParams.check` with this ``max_capacity``); traced values are clamped instead
       (see the module docstring).
@@ -185,7 +197,13 @@ def fogpr(
     slots = np.arange(M)
 
     def check(params):
-        return _common.check_params(params, max_capacity=M, hyper=True)
+        _common.check_params(params, max_capacity=M, hyper=True)
+        every = _concrete(params.hyper_every)
+        if not online_hyper and every is not None and np.any(every != 0):
+            raise ValueError("GPParams.hyper_every must be 0 for a model built with "
+                             f"online_hyper=False, got {np.asarray(params.hyper_every).tolist()!r}; "
+                             "build it with online_hyper=True to learn sigma_rbf and sigma_n")
+        return params
 
     def init(params: GPParams) -> FOGPRState:
         W, opt_state = mean_init(opt, dim_x, dim_y, dt)
@@ -243,8 +261,9 @@ def fogpr(
         if fused:
             # The query's kernel column on the slots that stay, read with rhs in one pass.
             k_o = jnp.where(others, rbf_vector(state.X, dx_q, sig_rbf), 0)
-            AV = _matvec2(A_inv, jnp.stack([rhs, k_o], axis=1))  # the one read of A_inv
-            A_inv_i, A_inv_v, A_inv_k = _materialize(live, A_inv[i], AV[:, 0], AV[:, 1])
+            # The one read of A_inv; the (2, M) stack keeps XLA's product in (2, M)·(M, M) form.
+            AV = _matvec2(A_inv, jnp.stack([rhs, k_o]).T).T
+            A_inv_i, A_inv_v, A_inv_k = _materialize(live, A_inv[i], AV[0], AV[1])
             g = A_inv_i * full
         else:
             A_inv_v = A_inv @ rhs  # the one read of A_inv before the update pass
@@ -273,13 +292,15 @@ def fogpr(
             **_common.count_outcome(state, ok_in, ~ok_g, ~ok_w),
             n_clamped=state.n_clamped + (sig_clamped | (cap != cap_in)).astype(jnp.int32),
         )
+        out = _fused_prediction(new, dx_q, i, at_i, A_inv_i, A_inv_k, k_o, pairs, sig_rbf) if fused else None
+        if not online_hyper:
+            return (new, out) if fused else new
         # Adaptation: a branch (also under vmap, see hyper.cond_any), so K = 0 costs one test.
         every = jnp.asarray(params.hyper_every, jnp.int32)
         due = ok_in & (every > 0) & (jnp.mod(new.n_updates, jnp.maximum(every, 1)) == 0)
         if not fused:
             return hyper.cond_any(due, lambda op: _adapt(op[0], op[1], hopt), lambda op: op[0],
                                   (new, params))
-        out = _fused_prediction(new, dx_q, i, at_i, A_inv_i, A_inv_k, k_o, pairs, sig_rbf)
 
         def adapt_and_predict(op):
             s = _adapt(op[0], op[1], hopt)
@@ -306,9 +327,22 @@ def fogpr(
         dx_q = _common.check_vector("dx_q", dx_q, dim_x, dt, "dim_x, the query feature velocity")
         return _predict(state, params, dx_q)
 
-    return Model(_common.checked(init, check, argnum=0), _common.checked(update, check),
-                 _common.checked(predict, check), dim_x, dim_y, "fogpr", dt,
-                 update_predict=_common.checked(update_predict, check), check=check)
+    variant = []
+
+    def specialize(params):
+        every = _concrete(params.hyper_every)
+        if not online_hyper or every is None or np.any(every != 0):
+            return model
+        if not variant:
+            variant.append(fogpr(M, dim_x, dim_y, forgetting, replacement, optimizer, dtype,
+                                 hyper_optimizer, online_hyper=False))
+        return variant[0]
+
+    model = Model(_common.checked(init, check, argnum=0), _common.checked(update, check),
+                  _common.checked(predict, check), dim_x, dim_y, "fogpr", dt,
+                  update_predict=_common.checked(update_predict, check), check=check,
+                  specialize=specialize)
+    return model
 
 
 def _write_slot(state: FOGPRState, i, ok, full, dx, dp) -> dict:

@@ -300,3 +300,22 @@ def test_config_reads_the_adaptation_keys_from_gpparams():
         assert f"model.{f}" in keys and C.param_path(f"model.{f}") == f"gp.{f}"
     cfg = C.apply_overrides({"task": "synthetic"}, ["model.hyper_every=10"])
     assert C.resolve(cfg).numeric["model.hyper_every"] == 10
+
+
+def test_specialize_drops_the_adaptation_branch_only_when_no_params_can_take_it(stream):
+    model = gp.fogpr(max_capacity=16, dim_x=D, dim_y=P)
+    params = gp.GPParams(capacity=12, sigma_n=1e-2)
+    fixed = model.specialize(params)
+    assert fixed is not model and fixed.specialize(params) is fixed
+    assert model.specialize(params._replace(hyper_every=5)) is model
+    assert model.specialize(gp.batch_params(params._replace(hyper_every=jnp.array([0, 3])))) is model
+    X, Y = stream(40, step=0.1)
+    a, b = scan_run(model, params, X, Y), scan_run(fixed, params, X, Y)
+    assert tree_equal(a, b)  # the same state, bit for bit
+    q = X[-1] + 0.01
+    assert tree_equal(model.update_predict(a, params, X[0], Y[0], q), fixed.update_predict(b, params, X[0], Y[0], q))
+    small = jax.jit(fixed.update).lower(b, params, X[0], Y[0]).compile().memory_analysis().temp_size_in_bytes
+    full = jax.jit(model.update).lower(a, params, X[0], Y[0]).compile().memory_analysis().temp_size_in_bytes
+    assert small < full
+    with pytest.raises(ValueError, match="online_hyper=False"):
+        fixed.update(b, params._replace(hyper_every=2), X[0], Y[0])
