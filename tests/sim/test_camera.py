@@ -108,6 +108,7 @@ def _visible_in(depth_img, view, cam):
     return inside & (z <= depth_img[i, j] + c.depth_tol)
 
 
+@pytest.mark.slow
 def test_visibility_agrees_with_mujoco_renderer_over_a_scripted_folding_motion(towel):
     env = towel
     p = env.default_params()
@@ -141,6 +142,7 @@ def test_visibility_agrees_with_mujoco_renderer_over_a_scripted_folding_motion(t
     assert clipped == 0
 
 
+@pytest.mark.slow
 def test_yumi_links_and_grippers_hide_the_cloth_as_in_mujocos_render(sheet):
     """The robot drawn at its home pose in the sheet scene against MuJoCo's render of the same
     scene with the YuMi attached at the same placement (torso included there)."""
@@ -255,6 +257,7 @@ def test_depth_noise_std_follows_the_kinect_model_within_4_sigma(sheet, view):
         assert abs(r.std() - 1.0) < 4 / np.sqrt(2 * n)
 
 
+@pytest.mark.slow
 def test_plain_jit_and_vmap_agree_over_worlds_and_camera_poses(sheet, observe):
     env = sheet
     p = env.default_params()
