@@ -1,0 +1,235 @@
+"""The compiled robot-loop path (control/loop.py, gp/fast.py) against the pieces called one by one."""
+
+import contextlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fogpr_jax import control, features, gp
+from fogpr_jax.gp import fast
+
+DX, DY = 6, 6
+
+
+@contextlib.contextmanager
+def compiles():
+    """Count XLA compilations in the block (jax.monitoring's public backend-compile event)."""
+    n = [0]
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            n[0] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield n
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
+def tree_close(a, b, rtol):
+    for u, v in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        u, v = np.asarray(u), np.asarray(v)
+        if np.issubdtype(u.dtype, np.floating):
+            np.testing.assert_allclose(u, v, rtol=rtol, atol=rtol * max(1.0, np.max(np.abs(v), initial=0)))
+        else:
+            np.testing.assert_array_equal(u, v)
+
+
+def walk(rng, T, d=DX):
+    return np.cumsum(0.003 * rng.normal(size=(T, d)), axis=0)
+
+
+@pytest.fixture(scope="module")
+def setting():
+    model = gp.fogpr(max_capacity=12, dim_x=DX, dim_y=DY)
+    ctrl = control.servo(model, 2)
+    params = control.ServoParams(gp.GPParams(capacity=10, sigma_n=1e-2), control.ControlParams())
+    return model, ctrl, params
+
+
+def test_robot_loop_equals_the_servo_step_with_keys_split_by_hand(setting, rng):
+    model, ctrl, params = setting
+    loop = control.robot_loop(ctrl)
+    p = loop.params(params)
+    key = jax.random.PRNGKey(7)
+    state = loop.init(p, key)
+    ref, ref_key = ctrl.init(params), key
+    xs = walk(rng, 30)
+    xs[13, 2] = np.nan  # non-finite features: invalid, counted
+    xg = xs[-1] + 0.01
+    for t, x in enumerate(xs):  # growth, full buffer (replacements), an invalid step, a lost one
+        valid = t != 20
+        ref_key, k = jax.random.split(ref_key)
+        ref, dp_ref = ctrl.step(ref, params, x, xg, k, valid)
+        state, dp = loop.step(state, p, x, xg, valid=np.bool_(valid))
+        np.testing.assert_allclose(np.asarray(dp), np.asarray(dp_ref), rtol=1e-9, atol=1e-15)
+    got = loop.unpack(state)
+    tree_close(got.servo, ref, rtol=1e-9)
+    np.testing.assert_array_equal(np.asarray(got.key), np.asarray(ref_key))
+    assert int(got.servo.model.count) == 10 and int(got.servo.n_invalid) == 2
+    assert int(got.servo.model.n_updates) > 10  # replacements happened
+
+
+def test_robot_loop_does_not_recompile_on_later_calls_or_new_params_of_the_same_kind(setting, rng):
+    _, ctrl, params = setting
+    loop = control.robot_loop(ctrl)
+    p = loop.params(params)
+    state = loop.init(p, jax.random.PRNGKey(0))
+    xs = walk(rng, 6)
+    with compiles() as first:
+        state, _ = loop.step(state, p, xs[0], xs[-1])
+    assert first[0] >= 1
+    with compiles() as later:
+        for x in xs[1:4]:
+            state, _ = loop.step(state, p, x, xs[-1])
+        # Python floats where the first params had other numbers: converted to the same dtypes
+        p2 = loop.params(params._replace(ctrl=params.ctrl._replace(eta=0.3, max_speed=np.float32(0.02)),
+                                         gp=params.gp._replace(sigma_rbf=1, capacity=np.int64(8))))
+        state, _ = loop.step(state, p2, xs[4], xs[-1])
+        state, dp = loop.step(state, p2, xs[5], xs[-1])
+    np.asarray(dp)
+    assert later[0] == 0
+
+
+def test_the_loop_consumes_its_state_and_pack_copies(setting):
+    _, ctrl, params = setting
+    loop = control.robot_loop(ctrl)
+    p = loop.params(params)
+    ls = control.LoopState(ctrl.init(params), jax.random.PRNGKey(0))
+    s = loop.pack(ls, p)
+    s2, _ = loop.step(s, p, np.zeros(DX), np.ones(DX))
+    assert all(b.is_deleted() for b in s.big) and not any(b.is_deleted() for b in s2.big)
+    assert not ls.servo.model.A_inv.is_deleted()  # pack copied, the caller's state stays valid
+
+
+def test_robot_loop_refuses_bad_params_and_specialises_the_model(setting):
+    model, ctrl, params = setting
+    loop = control.robot_loop(ctrl)
+    with pytest.raises(ValueError, match=r"GPParams\.capacity .*max_capacity=12.*got 1000"):
+        loop.params(params._replace(gp=params.gp._replace(capacity=1000)))
+    with pytest.raises(ValueError, match="sigma_rbf"):
+        loop.params(params._replace(gp=params.gp._replace(sigma_rbf=0.0)))
+    with pytest.raises(TypeError, match="ServoParams"):
+        loop.params(params.gp)
+    assert loop.params(params).variant.model is model.specialize(params.gp)  # no adaptation branch
+    assert loop.params(params._replace(gp=params.gp._replace(hyper_every=5))).variant.model is model
+
+
+def test_the_loop_takes_a_demonstration_move_and_works_for_the_linear_model(rng):
+    ctrl = control.servo(gp.linear(dim_x=DX, dim_y=DY, normalized=True), 2)
+    params = control.ServoParams(gp.GPParams(), control.ControlParams(demo_steps=2))
+    loop = control.robot_loop(ctrl)
+    p = loop.params(params)
+    state = loop.init(p, jax.random.PRNGKey(1))
+    ref, key = ctrl.init(params), jax.random.PRNGKey(1)
+    demo = np.full(DY, 1e-3)
+    for x in walk(rng, 5):
+        key, k = jax.random.split(key)
+        ref, dp_ref = ctrl.step(ref, params, x, np.zeros(DX), k, dp_demo=demo)
+        state, dp = loop.step(state, p, x, np.zeros(DX), dp_demo=demo)
+        np.testing.assert_allclose(np.asarray(dp), np.asarray(dp_ref), rtol=1e-12, atol=1e-18)
+    tree_close(loop.unpack(state).servo, ref, rtol=1e-12)
+
+
+def _frames(rng, T, n):
+    base = np.stack([np.linspace(-0.2, 0.2, n), 0.05 * np.sin(np.arange(n)), np.zeros(n)], 1)
+    pts = base[None] + np.cumsum(0.002 * rng.normal(size=(T, n, 3)), axis=0)
+    seen = rng.random((T, n)) > 0.15
+    seen[:3] = True
+    return pts, seen
+
+
+@pytest.mark.parametrize("task, n, dtype", [("rolled_towel", 5, np.float64), ("peg_in_hole", 4, np.float32),
+                                            ("towel_folding", 60, np.float64)])
+def test_robot_cycle_equals_tracker_features_and_servo_called_one_by_one(rng, task, n, dtype):
+    spec = {"rolled_towel": features.make_spec("rolled_towel"),
+            "peg_in_hole": features.make_spec("peg_in_hole", points=(0, n - 1)),
+            "towel_folding": features.make_spec("towel_folding")}[task]
+    model = gp.fogpr(max_capacity=8, dim_x=spec.dim, dim_y=DY)
+    ctrl = control.servo(model, 2)
+    params = control.ServoParams(gp.GPParams(capacity=8, sigma_n=1e-2), control.ControlParams())
+    tp = features.TrackerParams(meas_std=1e-3, max_age=2)
+    cyc = control.robot_cycle(ctrl, spec, n, dtype=dtype)
+    p = cyc.params(params, tp)
+    state = cyc.init(p, jax.random.PRNGKey(2))
+    pts, seen = _frames(rng, 14, n)
+    pts = pts.astype(dtype)
+    x_goal, _ = features.compute(spec, jnp.asarray(pts[-1] + 0.01), jnp.ones(n, bool))
+    trk, srv, key = features.tracker_init(n, dtype), ctrl.init(params), jax.random.PRNGKey(2)
+    tol = 1e-9 if dtype == np.float64 else 2e-4
+    for t in range(len(pts)):
+        trk, est, fresh = features.tracker_step(trk, tp, pts[t], seen[t])
+        x, valid = features.compute(spec, est, fresh)
+        key, k = jax.random.split(key)
+        srv, dp_ref = ctrl.step(srv, params, x, x_goal, k, valid)
+        state, dp = cyc.step(state, p, pts[t], seen[t], x_goal)
+        np.testing.assert_allclose(np.asarray(dp), np.asarray(dp_ref), rtol=tol, atol=tol * 1e-3)
+    got = cyc.unpack(state)
+    tree_close(got.tracker, trk, rtol=tol)
+    tree_close(got.servo, srv, rtol=tol if dtype == np.float64 else 1e-2)
+    assert int(got.servo.t) == len(pts)
+
+
+def test_robot_cycle_does_not_recompile_on_the_second_call_and_checks_its_inputs(rng):
+    spec = features.make_spec("rolled_towel")
+    ctrl = control.servo(gp.fogpr(max_capacity=8, dim_x=spec.dim, dim_y=DY), 2)
+    params = control.ServoParams(gp.GPParams(capacity=8), control.ControlParams())
+    cyc = control.robot_cycle(ctrl, spec, 5)
+    p = cyc.params(params)
+    state = cyc.init(p, jax.random.PRNGKey(0))
+    pts, seen = _frames(rng, 4, 5)
+    xg = np.zeros(spec.dim)
+    state, _ = cyc.step(state, p, pts[0], seen[0], xg)
+    with compiles() as n:
+        for t in range(1, 4):
+            state, dp = cyc.step(state, p, pts[t], seen[t], xg)
+        np.asarray(dp)
+    assert n[0] == 0
+    with pytest.raises(ValueError, match="spec.dim"):
+        control.robot_cycle(ctrl, features.make_spec("towel_folding"), 5)
+    with pytest.raises(ValueError, match=r"points must have shape \(N, 3\) = \(5, 3\)"):
+        cyc.step(state, p, pts[0][:, :2], seen[0], xg)
+    with pytest.raises(ValueError, match=r"seen must have shape \(5,\)"):
+        cyc.step(state, p, pts[0], seen[0][:4], xg)
+
+
+def test_fast_model_calls_equal_the_model_calls(rng):
+    model = gp.fogpr(max_capacity=10, dim_x=3, dim_y=2)
+    params = gp.GPParams(capacity=10, sigma_n=1e-2)
+    fm = fast.fast(model)
+    p = fm.params(params)
+    s, ref = fm.init(p), model.init(params)
+    X = walk(rng, 25, 3)
+    Y = np.sin(X[:, :2])
+    for t in range(24):
+        ref, (m_ref, v_ref) = model.update_predict(ref, params, X[t], Y[t], X[t + 1])
+        s, (m, v) = fm.update_predict(s, p, X[t], Y[t], X[t + 1])
+        np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-9, atol=1e-12)
+    s = fm.update(s, p, X[24], Y[24])
+    ref = model.update(ref, params, X[24], Y[24])
+    # A_inv's entries (~1e4 at sigma_n = 1e-2) carry the Gram matrix's conditioning times eps
+    tree_close(fm.unpack(s), ref, rtol=1e-6)
+    m, v = fm.predict(s, p, X[0])
+    m_ref, v_ref = model.predict(ref, params, X[0])
+    np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-9, atol=1e-12)
+    assert not any(b.is_deleted() for b in s.big)  # predict does not consume the state
+
+
+def test_packer_round_trips_every_leaf_and_device_params_fixes_dtypes():
+    tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": jnp.zeros((2000,)), "c": jnp.array([1, 2], jnp.int32),
+            "d": jnp.array(True), "e": jnp.zeros((3, 0)), "k": jax.random.key(0)}
+    pk = fast.Packer(tree, big=1024)
+    packed = pk.pack(tree)
+    assert len(packed.big) == 2 and len(packed.small) == 3  # b and the typed key; f64, i32, bool
+    back = pk.unpack(packed)
+    for name in ("a", "b", "c", "d", "e"):
+        np.testing.assert_array_equal(np.asarray(back[name]), np.asarray(tree[name]))
+        assert back[name].dtype == tree[name].dtype and back[name].shape == tree[name].shape
+    p = fast.device_params(control.ServoParams(gp.GPParams(sigma_rbf=1, capacity=30.0)), jnp.float64)
+    assert p.gp.sigma_rbf.dtype == jnp.float64 and not p.gp.sigma_rbf.weak_type
+    assert p.gp.capacity.dtype == jnp.int32 and p.ctrl.warmup_steps.dtype == jnp.int32
+    with pytest.raises(ValueError, match="GPParams.capacity must be an integer"):
+        fast.device_params(gp.GPParams(capacity=2.5))
