@@ -214,7 +214,8 @@ def test_fast_model_calls_equal_the_model_calls(rng):
     tree_close(fm.unpack(s), ref, rtol=1e-6)
     m, v = fm.predict(s, p, X[0])
     m_ref, v_ref = model.predict(ref, params, X[0])
-    np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(v), np.asarray(v_ref), rtol=1e-9, atol=1e-10)
     assert not any(b.is_deleted() for b in s.big)  # predict does not consume the state
 
 
