@@ -1,107 +1,373 @@
-"""Controller latency: one jitted servo step (learn + predict + sample), per Python call and in a scan.
+"""Controller latency per camera frame: the servo step and the whole cycle, per call and in a scan.
 
-The number a user needs when importing the controller into a robot loop (issue 5 target: ≥ 1 kHz on
-one CPU thread at d = 135, i.e. ≤ 1 ms per call; the paper's whole cycle was < 5 ms at 30 FPS).
+What a robot loop pays per frame, on one CPU thread (the process is pinned to one CPU before
+JAX starts, so XLA's thread pool has one thread; OpenBLAS gets one thread too):
+
+- controller step (learn + predict + sample) for FO-GPR (M = 300), standard GPR (N = 300) and
+  the linear model at d = 4, 6, 135 (d = 6 also with the replacement forms):
+    ``readme``: ``jax.jit(ctrl.step)`` with params as Python floats and ``jax.random.split`` in
+      Python (the usage the README showed before the fast path),
+    ``fast``: ``control.robot_loop(ctrl).step`` (params converted once, state packed and
+      donated, key in the state, model specialised),
+    ``scan``: ``ctrl.step`` inside ``jax.lax.scan``, params passed as arguments (as a rollout).
+- whole cycle (observed points -> tracker -> features -> controller -> command) per task at the
+  scene's number of feedback points and at N = 1000: ``control.robot_cycle(...).step`` with and
+  without the tracker (float32 and float64 sensing), the same pieces as three separate jitted
+  calls, and the cycle inside a scan.
+
+Every variant runs interleaved in rounds (each round: ``T`` calls of each); a variant's number
+is the median over rounds of its mean wall time per call, with the result fetched to the host
+(``np.asarray(dp)``) after every call as a robot would. CPU time (process) is recorded too: on
+a shared machine it excludes the time other processes held the core. Ratios are per round, then
+the median.
+
+XLA's MJX CPU flag (``--xla_cpu_use_fusion_emitters=false``, added by ``fogpr_jax.setup()``)
+selects older loop emitters that run FO-GPR's rank-2 pass ~2x slower; a robot loop has no MJX
+in it, so it is off here unless ``--mjx-flags`` (the README's robot-loop section says the same).
 
 Usage:
-  python benchmarks/bench_controller.py [--quick]
-Prints a table and saves benchmarks/results/controller[_quick].json.
+  python benchmarks/bench_controller.py [--quick] [--mjx-flags] [--cpu N]
+Prints tables; saves benchmarks/results/controller.json (``--quick``: benchmarks/out/).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import platform
+import sys
+import time
+from pathlib import Path
 
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                           " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1").strip()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+def _args():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="small sizes, few rounds (smoke run)")
+    ap.add_argument("--mjx-flags", action="store_true", help="keep XLA's MJX CPU flag (older emitters)")
+    ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last allowed)")
+    ap.add_argument("--rounds", type=int, default=None)
+    ap.add_argument("--only", default="", help="comma list: controller, cycle (default both)")
+    ap.add_argument("--out", default=None, help="JSON path")
+    return ap.parse_args()
 
-import fogpr_jax  # noqa: E402
 
-fogpr_jax.setup()
+ARGS = _args() if __name__ == "__main__" else None
+
+
+def _pin(cpu):
+    """Pin the process to one CPU before JAX starts: XLA's intra-op pool then has one thread
+    (XLA_FLAGS has no thread-count flag; the pool follows the affinity)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    cpu = allowed[-1] if cpu is None else cpu
+    os.sched_setaffinity(0, {cpu})
+    return cpu
+
+
+if ARGS is not None:
+    CPU = _pin(ARGS.cpu)
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
+    for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_v, "1")
+    import fogpr_jax
+
+    fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fogpr_jax import control, gp  # noqa: E402
+from fogpr_jax import control, features, gp  # noqa: E402
+
+P = 6  # two grippers
 
 
-def _filled(ctrl, params, d, n, seed=0):
-    """A controller state whose model holds ``n`` points (a full buffer once n >= M)."""
+def _timed_rounds(variants: dict, rounds: int):
+    """{name: (wall_us, cpu_us) per call per round} for callables ``f() -> n_calls``, interleaved."""
+    out = {k: ([], []) for k in variants}
+    for _ in range(rounds):
+        for k, f in variants.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            n = f()
+            out[k][0].append((time.perf_counter() - t0) / n * 1e6)
+            out[k][1].append((time.process_time() - c0) / n * 1e6)
+    return out
+
+
+def _summary(res: dict, ref: str) -> dict:
+    rows = {}
+    for k, (wall, cpu) in res.items():
+        rows[k] = dict(wall_us=float(np.median(wall)), cpu_us=float(np.median(cpu)),
+                       wall_min_us=float(np.min(wall)))
+        if ref in res and k != ref:
+            rows[k]["ratio_to_" + ref] = float(np.median(np.asarray(wall) / np.asarray(res[ref][0])))
+            rows[k]["cpu_ratio_to_" + ref] = float(np.median(np.asarray(cpu) / np.asarray(res[ref][1])))
+    return rows
+
+
+def _features_walk(T, d, seed):
+    """A slow random walk of features (the controller's x), step ~2 mm / unit."""
     r = np.random.default_rng(seed)
-    s = ctrl.init(params)
-    step = jax.jit(ctrl.step)
-    x = np.zeros(d)
-    for t in range(n):
-        x = x + 0.002 * r.normal(size=d)
-        s, _ = step(s, params, x, x + 0.01, jax.random.PRNGKey(t))
-    return s
+    return np.cumsum(0.002 * r.normal(size=(T, d)), axis=0)
 
 
-def bench(kind, d, M, reps, fill):
-    static = {"fogpr": dict(max_capacity=M), "standard_gpr": dict(max_points=M), "linear": {}}[kind]
-    model = gp.make(kind, dim_x=d, dim_y=6, **static)
+# --------------------------------------------------------------------------------------------
+# Controller step
+
+
+def _model(kind, d, M, replacement="stable"):
+    if kind == "fogpr":
+        return gp.fogpr(max_capacity=M, dim_x=d, dim_y=P, replacement=replacement)
+    if kind == "standard_gpr":
+        return gp.standard_gpr(max_points=M, dim_x=d, dim_y=P)
+    return gp.linear(dim_x=d, dim_y=P, normalized=True)
+
+
+def bench_step(kind, d, M, T, rounds, replacement="stable"):
+    model = _model(kind, d, M, replacement)
     ctrl = control.servo(model, 2)
-    params = control.ServoParams(gp.GPParams(capacity=M), control.ControlParams())
-    s = _filled(ctrl, params, d, fill)
-    step = jax.jit(ctrl.step)
-    r = np.random.default_rng(1)
-    xs = [jnp.asarray(r.normal(size=d) * 0.01) for _ in range(reps)]
-    xg = jnp.zeros(d)
-    keys = jax.random.split(jax.random.PRNGKey(0), reps)
-    jax.block_until_ready(step(s, params, xs[0], xg, keys[0]))
-    ts = []
-    for i in range(reps):  # what a robot loop does: one call per frame, result to the host
-        t0 = time.perf_counter()
-        s2, dp = step(s, params, xs[i], xg, keys[i])
-        np.asarray(dp)
-        ts.append(time.perf_counter() - t0)
-        s = s2
-    per_call = float(np.median(ts))
+    params = control.ServoParams(gp.GPParams(capacity=max(M, 1)), control.ControlParams())
+    xs = _features_walk(M + 10 + T, d, seed=d)
+    xg = jnp.asarray(xs[-1] + 0.01)
+    keys = jax.random.split(jax.random.PRNGKey(0), M + 10 + T)
+    p_arr = jax.tree_util.tree_map(jnp.asarray, params)
 
     @jax.jit
-    def scanned(s, X, K):
-        return jax.lax.scan(lambda c, a: step(c, params, a[0], xg, a[1]), s, (X, K))
+    def scan(s, p, X, K):
+        return jax.lax.scan(lambda c, a: ctrl.step(c, p, a[0], xg, a[1]), s, (X, K))
 
-    X = jnp.stack(xs)
-    jax.block_until_ready(scanned(s, X, keys))
-    t0 = time.perf_counter()
-    jax.block_until_ready(scanned(s, X, keys))
-    in_scan = (time.perf_counter() - t0) / reps
-    return {"kind": kind, "d": d, "M": M, "per_call_us": per_call * 1e6, "in_scan_us": in_scan * 1e6,
-            "rate_hz": 1.0 / per_call}
+    # a model holding M points (a full buffer: replacement regime)
+    s_full, _ = scan(ctrl.init(params), p_arr, jnp.asarray(xs[:M + 10]), keys[:M + 10])
+    X = jnp.asarray(xs[M + 10:])
+    X_np = [np.asarray(x) for x in xs[M + 10:]]
+    K = keys[M + 10:]
+    jax.block_until_ready(scan(s_full, p_arr, X, K))
+
+    readme_step = jax.jit(ctrl.step)
+    loop = control.robot_loop(ctrl)
+    lp = loop.params(params)
+    box = {"readme": (s_full, jax.random.PRNGKey(1)),
+           "fast": loop.pack(control.LoopState(s_full, jax.random.PRNGKey(1)), lp)}
+
+    def readme():
+        s, key = box["readme"]
+        for i in range(T):
+            key, k = jax.random.split(key)
+            s, dp = readme_step(s, params, X_np[i], xg, k)
+            np.asarray(dp)
+        box["readme"] = (s, key)
+        return T
+
+    def fast():
+        s = box["fast"]
+        for i in range(T):
+            s, dp = loop.step(s, lp, X_np[i], xg)
+            np.asarray(dp)
+        box["fast"] = s
+        return T
+
+    def in_scan():
+        jax.block_until_ready(scan(s_full, p_arr, X, K))
+        return T
+
+    for f in (readme, fast, in_scan):
+        f()
+    res = _summary(_timed_rounds({"readme": readme, "fast": fast, "scan": in_scan}, rounds), "scan")
+    return dict(kind=kind, replacement=replacement if kind == "fogpr" else None, d=d, M=M,
+                per_call_us=res["fast"]["wall_us"], in_scan_us=res["scan"]["wall_us"],
+                rate_hz=1e6 / res["fast"]["wall_us"], variants=res)
+
+
+# --------------------------------------------------------------------------------------------
+# Whole cycle
+
+
+def _spec(task, n):
+    if task == "rolled_towel":
+        return features.make_spec("rolled_towel", pair=(0, n - 1))
+    if task == "plastic_sheet":
+        return features.make_spec("plastic_sheet", point=n // 2)
+    if task == "peg_in_hole":
+        return features.make_spec("peg_in_hole", points=(0, n - 1))
+    return features.make_spec("towel_folding")
+
+
+def _scene_points(task):
+    """Feedback points of the task's scene (sim/scenes.py): n_feedback, or every vertex."""
+    from fogpr_jax.sim import scenes
+
+    name = "peg_in_hole_stretchable" if task == "peg_in_hole" else task
+    cfg = scenes.default_config(name)
+    return int(cfg.n_feedback or np.prod(cfg.count))
+
+
+def _cloud_stream(n, T, seed):
+    """(T, n, 3) float64 points of a sheet bending slowly (a few mm per frame), 1 mm noise."""
+    r = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n)))
+    u, v = np.meshgrid(np.linspace(-0.25, 0.25, side), np.linspace(-0.2, 0.2, side))
+    u, v = u.ravel()[:n], v.ravel()[:n]
+    out = np.empty((T, n, 3))
+    for t in range(T):
+        a = 0.2 * np.sin(0.02 * t)
+        out[t] = np.stack([u, v, a * u * u + 0.05 * a * v], axis=1) + 1e-3 * r.normal(size=(n, 3))
+    return out
+
+
+def bench_cycle(task, n, T, rounds, M=300):
+    spec = _spec(task, n)
+    model = gp.fogpr(max_capacity=M, dim_x=spec.dim, dim_y=P)
+    ctrl = control.servo(model, 2)
+    params = control.ServoParams(gp.GPParams(capacity=M), control.ControlParams())
+    tp = features.TrackerParams()
+    n_fill = M + 10
+    pts = _cloud_stream(n, n_fill + T, seed=n)
+    seen = np.ones((n_fill + T, n), bool)
+    pts_dev, seen_dev = jnp.asarray(pts), jnp.asarray(seen)
+    x_goal = jnp.asarray(features.compute(spec, jnp.asarray(pts[-1] + 0.01), jnp.ones(n, bool))[0])
+    variants, extra = {}, {}
+    for dtype_name, dtype in (("f32", jnp.float32), ("f64", jnp.float64)):
+        for use_tracker in (True, False):
+            name = f"cycle_{dtype_name}" + ("" if use_tracker else "_no_tracker")
+            cyc = control.robot_cycle(ctrl, spec, n, tracker=use_tracker, dtype=dtype)
+            cp = cyc.params(params, tp)
+            # fill the model in a scan of the same cycle (cycle_step), then time per call
+            state0 = control.CycleState(ctrl.init(params), features.tracker_init(n, dtype), jax.random.PRNGKey(0))
+            c_params = cp.unpack()
+
+            @jax.jit
+            def scan(s, p, P_, S_, use_tracker=use_tracker):
+                return jax.lax.scan(lambda c, a: control.cycle_step(ctrl, spec, c, p, a[0], a[1], x_goal,
+                                                                   use_tracker), s, (P_, S_))
+
+            P_fill = pts_dev[:n_fill].astype(dtype)
+            s_full, _ = scan(state0, c_params, P_fill, seen_dev[:n_fill])
+            P_run, S_run = pts_dev[n_fill:].astype(dtype), seen_dev[n_fill:]
+            jax.block_until_ready(scan(s_full, c_params, P_run, S_run))
+            frames = [np.asarray(p, dtype) for p in pts[n_fill:]]
+            masks = [np.asarray(m) for m in seen[n_fill:]]
+            box = [cyc.pack(s_full, cp)]
+
+            def per_call(cyc=cyc, cp=cp, box=box, frames=frames, masks=masks):
+                s = box[0]
+                for i in range(T):
+                    s, dp = cyc.step(s, cp, frames[i], masks[i], x_goal)
+                    np.asarray(dp)
+                box[0] = s
+                return T
+
+            def in_scan(scan=scan, s_full=s_full, c_params=c_params, P_run=P_run, S_run=S_run):
+                jax.block_until_ready(scan(s_full, c_params, P_run, S_run))
+                return T
+
+            variants[name] = per_call
+            variants[name + "_scan"] = in_scan
+            if dtype_name == "f32" and use_tracker:
+                extra["pieces"] = _pieces(ctrl, spec, n, params, tp, s_full, frames, masks, x_goal, T)
+    variants.update(extra)
+    for f in variants.values():
+        f()
+    res = _summary(_timed_rounds(variants, rounds), "cycle_f32_scan")
+    return dict(task=task, n_points=n, dim_x=spec.dim, M=M, variants=res)
+
+
+def _pieces(ctrl, spec, n, params, tp, s_full, frames, masks, x_goal, T):
+    """The README's separate calls: jit(tracker_step), jit(features.compute), jit(ctrl.step)."""
+    track = jax.jit(features.tracker_step)
+    feat = jax.jit(features.compute, static_argnums=0)
+    step = jax.jit(ctrl.step)
+    box = [(s_full.servo, s_full.tracker, jax.random.PRNGKey(3))]
+
+    def run():
+        s, trk, key = box[0]
+        for i in range(T):
+            trk, est, fresh = track(trk, tp, frames[i], masks[i])
+            x, valid = feat(spec, est, fresh)
+            key, k = jax.random.split(key)
+            s, dp = step(s, params, x, x_goal, k, valid)
+            np.asarray(dp)
+        box[0] = (s, trk, key)
+        return T
+
+    return run
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _print_steps(rows):
+    print("\nController step, µs per call (median wall; CPU time in brackets), one CPU thread")
+    print(f"{'model':>13} {'d':>4} {'M':>4} {'readme':>14} {'fast':>14} {'in a scan':>14} {'fast/scan':>10}")
+    for r in rows:
+        v = r["variants"]
+        name = r["kind"] + ("" if r["kind"] != "fogpr" or r["replacement"] == "stable" else "-" + r["replacement"])
+        cell = lambda k: f"{v[k]['wall_us']:7.0f} ({v[k]['cpu_us']:4.0f})"  # noqa: E731
+        print(f"{name:>13} {r['d']:>4} {r['M']:>4} {cell('readme'):>14} {cell('fast'):>14} "
+              f"{cell('scan'):>14} {v['fast']['ratio_to_scan']:>10.2f}")
+
+
+def _print_cycles(rows):
+    print("\nWhole cycle (points -> tracker -> features -> controller), µs per frame (median wall)")
+    keys = ["cycle_f32", "cycle_f32_no_tracker", "cycle_f64", "cycle_f64_no_tracker", "pieces",
+            "cycle_f32_scan"]
+    print(f"{'task':>14} {'N':>5} {'d':>4} " + " ".join(f"{k:>21}" for k in keys))
+    for r in rows:
+        v = r["variants"]
+        print(f"{r['task']:>14} {r['n_points']:>5} {r['dim_x']:>4} "
+              + " ".join(f"{v[k]['wall_us']:21.0f}" for k in keys))
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true")
-    a = ap.parse_args()
-    reps = 50 if a.quick else 400
-    cases = [("fogpr", 135, 300), ("fogpr", 6, 300), ("fogpr", 4, 300), ("linear", 135, 1),
-             ("standard_gpr", 135, 300)]
-    if a.quick:
-        cases = [("fogpr", 135, 60), ("linear", 135, 1)]
-    rows = []
-    print(f"{'model':>13} {'d':>4} {'M':>4} {'per call µs':>12} {'in scan µs':>11} {'rate Hz':>8}")
-    for kind, d, M in cases:
-        row = bench(kind, d, M, reps, fill=M + 10 if kind != "linear" else 10)
-        rows.append(row)
-        print(f"{kind:>13} {d:>4} {M:>4} {row['per_call_us']:>12.1f} {row['in_scan_us']:>11.1f} "
-              f"{row['rate_hz']:>8.0f}")
-    out = Path(__file__).parent / "results" / ("controller_quick.json" if a.quick else "controller.json")
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps({
-        "rows": rows, "machine": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(), "jax": jax.__version__, "threads": 1,
-        "note": "median per Python call (result fetched to host); scan: mean per step"}, indent=1))
+    a = ARGS
+    q = a.quick
+    rounds = a.rounds or (3 if q else 15)
+    only = set(filter(None, a.only.split(","))) or {"controller", "cycle"}
+    res = dict(rows=[], cycles=[])
+    if "controller" in only:
+        if q:
+            cases = [("fogpr", 6, 60, "stable"), ("linear", 6, 1, "stable"), ("standard_gpr", 6, 30, "stable")]
+        else:
+            cases = [("fogpr", d, 300, "stable") for d in (4, 6, 135)] + [("fogpr", 6, 300, "rank2")]
+            cases += [("standard_gpr", d, 300, "stable") for d in (4, 6, 135)]
+            cases += [("linear", d, 1, "stable") for d in (4, 6, 135)]
+        for kind, d, M, rep in cases:
+            T = 20 if kind == "standard_gpr" else 100
+            row = bench_step(kind, d, M, 10 if q else T, rounds, rep)
+            res["rows"].append(row)
+            _print_steps([row])
+    if "cycle" in only:
+        tasks = ["rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding"]
+        ns = {t: [_scene_points(t)] + ([] if q else [1000]) for t in tasks}
+        if q:
+            tasks = ["peg_in_hole", "towel_folding"]
+        for t in tasks:
+            for n in ns[t]:
+                row = bench_cycle(t, n, 5 if q else 40, rounds, M=60 if q else 300)
+                res["cycles"].append(row)
+                _print_cycles([row])
+    if res["rows"]:
+        _print_steps(res["rows"])
+    if res["cycles"]:
+        _print_cycles(res["cycles"])
+    res["meta"] = dict(
+        quick=q, cpu_pinned=CPU, machine=platform.machine(), processor=platform.processor(),
+        cpu_count=os.cpu_count(), python=platform.python_version(), jax=jax.__version__,
+        numpy=np.__version__, xla_flags=os.environ.get("XLA_FLAGS"), mjx_flags=a.mjx_flags,
+        async_dispatch=bool(jax.config.read("jax_cpu_enable_async_dispatch")),
+        loadavg=os.getloadavg(), time=time.strftime("%Y-%m-%d %H:%M:%S"), rounds=rounds,
+        note="rows[].per_call_us: the fast path (control.robot_loop); variants: readme "
+             "(jax.jit(ctrl.step), Python-float params), fast, scan (params as arguments); "
+             "wall_us = median over interleaved rounds of the mean wall time per call, result "
+             "fetched to the host after each call; cpu_us: process CPU time; ratios per round.")
+    if a.out:
+        out = Path(a.out)
+    else:
+        base = Path(__file__).parent / ("out" if q else "results")
+        out = base / ("controller_quick.json" if q else "controller.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1))
     print("saved", out)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,30 +1,55 @@
-"""FO-GPR speed and drift benchmark: prints tables, saves benchmarks/results/gp[_quick].json.
+"""FO-GPR speed and drift benchmark: prints tables, saves benchmarks/results/gp.json.
 
 Usage:
-  python benchmarks/bench_gp.py            # full run (issue 2's sizes)
-  python benchmarks/bench_gp.py --quick    # small sizes, few reps (a smoke run)
+  python benchmarks/bench_gp.py            # full run
+  python benchmarks/bench_gp.py --quick    # small sizes, few reps (a smoke run, benchmarks/out/)
+  options: --mjx-flags (keep XLA's MJX CPU flag), --cpu N (CPU to pin to)
 
-Single-threaded XLA (the issue's setting): the flags are set here, before JAX starts.
-Not a test: timings depend on the machine; the JSON records machine and versions.
+One CPU thread: the process is pinned to one CPU before JAX starts, so XLA's intra-op pool has
+a single thread (XLA_FLAGS has no thread-count flag: ``intra_op_parallelism_threads=1`` there
+is ignored, and XLA split elementwise loops over the 2 cores), and BLAS gets one thread.
+XLA's MJX CPU flag (added by ``fogpr_jax.setup()``) selects older loop emitters that run
+FO-GPR's rank-2 pass ~2x slower; no MJX runs here, so it is off unless ``--mjx-flags``.
+Timings are medians over interleaved repeats; the numpy/scipy ratio is measured in the same
+rounds as FO-GPR. Not a test: timings depend on the machine; the JSON records machine,
+versions and load.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import sys
 
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                           " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1").strip()
+
+def _args():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes, few reps")
+    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/gp.json; "
+                                                "--quick: benchmarks/out/gp_quick.json)")
+    ap.add_argument("--mjx-flags", action="store_true", help="keep XLA's MJX CPU flag")
+    ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last allowed)")
+    return ap.parse_args()
+
+
+ARGS = _args() if __name__ == "__main__" else argparse.Namespace(quick=True, out=None, mjx_flags=True, cpu=None)
+if __name__ == "__main__":
+    _allowed = sorted(os.sched_getaffinity(0))
+    CPU = _allowed[-1] if ARGS.cpu is None else ARGS.cpu
+    os.sched_setaffinity(0, {CPU})
+else:
+    CPU = None
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 
 import fogpr_jax  # noqa: E402
 
-fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
+fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -33,6 +58,7 @@ import scipy  # noqa: E402
 import scipy.linalg  # noqa: E402
 
 from fogpr_jax import gp  # noqa: E402
+from fogpr_jax.gp import fast  # noqa: E402
 
 P = 6
 
@@ -57,17 +83,28 @@ def stream(n, d, p=P, step=0.03, seed=0):
 
 
 def best_of(f, reps):
-    """Minimum wall time of ``f()`` over ``reps`` runs (f must block)."""
+    """Median wall time of ``f()`` over ``reps`` runs (f must block)."""
     ts = []
     for _ in range(reps):
         t0 = time.perf_counter()
         f()
         ts.append(time.perf_counter() - t0)
-    return min(ts)
+    return float(np.median(ts))
 
 
-def step_fn(model, params, fused=False):
-    def step(state, dx, dp, xq):
+def rounds(fs: dict, reps: int, per: dict):
+    """Interleaved repeats of ``fs[k]()`` (each does ``per[k]`` steps): {k: [µs per step]}."""
+    out = {k: [] for k in fs}
+    for _ in range(reps):
+        for k, f in fs.items():
+            t0 = time.perf_counter()
+            f()
+            out[k].append((time.perf_counter() - t0) / per[k] * 1e6)
+    return out
+
+
+def step_fn(model, fused=False):
+    def step(state, params, dx, dp, xq):
         if fused:  # gp.update_predict: the model's fused form where it has one
             return gp.update_predict(model, state, params, dx, dp, xq)
         state = model.update(state, params, dx, dp)
@@ -76,13 +113,14 @@ def step_fn(model, params, fused=False):
     return step
 
 
-def scan_fn(model, params, fused=False):
-    step = step_fn(model, params, fused)
+def scan_fn(model, fused=False):
+    """jit(scan(update + predict)); params are an argument (as in a rollout), not constants."""
+    step = step_fn(model, fused)
 
     @jax.jit
-    def run(state, X, Y):
+    def run(state, params, X, Y):
         def body(s, xy):
-            s, (m, v) = step(s, xy[0], xy[1], xy[0])
+            s, (m, v) = step(s, params, xy[0], xy[1], xy[0])
             return s, m[0] + v
 
         return jax.lax.scan(body, state, (X, Y))
@@ -90,51 +128,72 @@ def scan_fn(model, params, fused=False):
     return run
 
 
+def device(params):
+    return fast.device_params(params, jnp.float64)
+
+
 def warm_state(model, params, X, Y, n_fill):
-    run = scan_fn(model, params)
-    s, _ = run(model.init(params), X[:n_fill], Y[:n_fill])
+    run = scan_fn(model)
+    s, _ = run(model.init(params), device(params), X[:n_fill], Y[:n_fill])
     return jax.block_until_ready(s)
 
 
 def time_scan(model, params, X, Y, n_fill, T, reps, fused=False):
     """µs per update+predict inside lax.scan, on a full model (replacement regime)."""
-    run = scan_fn(model, params, fused)
+    run = scan_fn(model, fused)
     s = warm_state(model, params, X, Y, n_fill)
     Xs, Ys = jnp.asarray(X[n_fill:n_fill + T]), jnp.asarray(Y[n_fill:n_fill + T])
-    jax.block_until_ready(run(s, Xs, Ys))
-    return 1e6 * best_of(lambda: jax.block_until_ready(run(s, Xs, Ys)), reps) / T
+    p = device(params)
+    jax.block_until_ready(run(s, p, Xs, Ys))
+    return 1e6 * best_of(lambda: jax.block_until_ready(run(s, p, Xs, Ys)), reps) / T
 
 
-def time_calls(model, params, X, Y, n_fill, T, reps, fused=False):
-    """µs per step with one jitted Python call per step (update+predict), and with two calls."""
-    step = jax.jit(step_fn(model, params, fused), donate_argnums=0)
+def call_fns(model, params, X, Y, n_fill, T):
+    """Per-step callables (each runs T steps, one Python call per step, the result fetched):
+    ``fast`` (gp.fast: params once, packed state donated, model specialised), ``jit``
+    (``jax.jit(update_predict, donate_argnums=0)`` on the plain state, params as device
+    arrays) and ``two_calls`` (``model.update`` then ``model.predict``, Python-float params)."""
     s = warm_state(model, params, X, Y, n_fill)
-    Xs, Ys = [jnp.asarray(x) for x in X[n_fill:n_fill + T]], [jnp.asarray(y) for y in Y[n_fill:n_fill + T]]
-    s = jax.tree_util.tree_map(jnp.copy, s)
-    s, _ = step(s, Xs[0], Ys[0], Xs[0])
-    jax.block_until_ready(s)
-    box = [s]
+    Xs = [jnp.asarray(x) for x in X[n_fill:n_fill + T]]
+    Ys = [jnp.asarray(y) for y in Y[n_fill:n_fill + T]]
+    fm = fast.fast(model)
+    fp = fm.params(params)
+    jit_step = jax.jit(step_fn(model, fused=True), donate_argnums=0)
+    dp = device(params)
+    box = {"fast": fm.pack(s, fp), "jit": jax.tree_util.tree_map(jnp.copy, s),
+           "two": jax.tree_util.tree_map(jnp.copy, s)}
 
-    def one():
-        s = box[0]
+    def f_fast():
+        st = box["fast"]
         for x, y in zip(Xs, Ys):
-            s, out = step(s, x, y, x)
-        jax.block_until_ready(out)
-        box[0] = s
+            st, (m, v) = fm.update_predict(st, fp, x, y, x)
+            np.asarray(m)
+        box["fast"] = st
 
-    fused = 1e6 * best_of(one, reps) / T
-
-    def two():
-        s = box[0]
+    def f_jit():
+        st = box["jit"]
         for x, y in zip(Xs, Ys):
-            s = model.update(s, params, x, y)
-            out = model.predict(s, params, x)
-        jax.block_until_ready(out)
-        box[0] = s
+            st, (m, v) = jit_step(st, dp, x, y, x)
+            np.asarray(m)
+        box["jit"] = st
 
-    two()
-    separate = 1e6 * best_of(two, reps) / T
-    return fused, separate
+    def f_two():
+        st = box["two"]
+        for x, y in zip(Xs, Ys):
+            st = model.update(st, params, x, y)
+            m, v = model.predict(st, params, x)
+            np.asarray(m)
+        box["two"] = st
+
+    for f in (f_fast, f_jit, f_two):
+        f()
+    return {"fast": f_fast, "jit": f_jit, "two_calls": f_two}
+
+
+def time_calls(model, params, X, Y, n_fill, T, reps):
+    fs = call_fns(model, params, X, Y, n_fill, T)
+    res = rounds(fs, reps, {k: T for k in fs})
+    return {k: float(np.median(v)) for k, v in res.items()}
 
 
 def numpy_refit(X, Y, xq, sigma_rbf=0.6, sigma_n=1e-3):
@@ -159,7 +218,7 @@ def time_numpy(X, Y, N, T, reps):
 
 def time_vmap(model, params, X, Y, B, reps):
     """µs per vmapped update+predict step of B independent full models (one jitted call)."""
-    step = jax.vmap(step_fn(model, params), in_axes=(0, 0, 0, 0))
+    step = jax.vmap(step_fn(model), in_axes=(0, None, 0, 0, 0))
     step = jax.jit(step, donate_argnums=0)
     M = model_capacity(model, params)
     s = warm_state(model, params, X, Y, M)
@@ -167,12 +226,13 @@ def time_vmap(model, params, X, Y, B, reps):
     r = np.random.default_rng(1)
     dxs = jnp.asarray(X[M] + 0.01 * r.normal(size=(B, X.shape[1])))
     dps = jnp.asarray(np.broadcast_to(Y[M], (B, Y.shape[1])).copy())
-    states, out = step(states, dxs, dps, dxs)
+    p = device(params)
+    states, out = step(states, p, dxs, dps, dxs)
     jax.block_until_ready(out)
     box = [states]
 
     def f():
-        box[0], out = step(box[0], dxs, dps, dxs)
+        box[0], out = step(box[0], p, dxs, dps, dxs)
         jax.block_until_ready(out)
 
     t = best_of(f, reps)
@@ -193,7 +253,9 @@ def drift(replacement, checkpoints, M=300, d=6):
 
     @jax.jit
     def run(s, X, Y):
-        return jax.lax.scan(lambda s, xy: (model.update(s, params, *xy), None), s, (X, Y))[0]
+        return jax.lax.scan(lambda s, xy: (model.update(s, p, *xy), None), s, (X, Y))[0]
+
+    p = device(params)
 
     s = run(model.init(params), jnp.asarray(X[:M]), jnp.asarray(Y[:M]))
     done, out = 0, {}
@@ -212,13 +274,38 @@ def drift(replacement, checkpoints, M=300, d=6):
     return out
 
 
+def ratio_vs_numpy(reps, T=100, N=300, d=6):
+    """FO-GPR update + predict per call (gp.fast) and in a scan vs a numpy/scipy refit +
+    predict at N = M = 300, interleaved in the same rounds: {name: µs}, per-round ratios."""
+    X, Y = stream(N + T + 10, d)
+    params = gp.GPParams(capacity=N)
+    model = gp.fogpr(max_capacity=N, dim_x=d, dim_y=P)
+    fast_fn = call_fns(model, params, X, Y, N, T)["fast"]
+    run = scan_fn(model, fused=True)
+    s = warm_state(model, params, X, Y, N)
+    Xs, Ys, p = jnp.asarray(X[N:N + T]), jnp.asarray(Y[N:N + T]), device(params)
+    jax.block_until_ready(run(s, p, Xs, Ys))
+    Tn = 10
+
+    def numpy_fn():
+        for t in range(Tn):
+            numpy_refit(X[t:t + N], Y[t:t + N], X[t + N])
+
+    numpy_fn()
+    fs = {"fogpr_fast_call": fast_fn, "fogpr_fused_scan": lambda: jax.block_until_ready(run(s, p, Xs, Ys)),
+          "numpy_refit": numpy_fn}
+    res = rounds(fs, reps, {"fogpr_fast_call": T, "fogpr_fused_scan": T, "numpy_refit": Tn})
+    out = {k: float(np.median(v)) for k, v in res.items()}
+    n = np.asarray(res["numpy_refit"])
+    out["ratio_per_call"] = float(np.median(n / np.asarray(res["fogpr_fast_call"])))
+    out["ratio_scan"] = float(np.median(n / np.asarray(res["fogpr_fused_scan"])))
+    return out
+
+
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="small sizes, few reps")
-    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/gp[_quick].json)")
-    args = ap.parse_args()
+    args = ARGS
     q = args.quick
-    reps = 2 if q else 5
+    reps = 3 if q else 9
     T = 200 if q else 2000
     M = 300
     dims = (6,) if q else (4, 6, 135)
@@ -228,23 +315,34 @@ def main():
     params = gp.GPParams(capacity=M)
     res = dict(fogpr={}, standard_gpr={}, numpy_refit={}, vmap={}, drift={})
 
-    print(f"FO-GPR per step (update+predict), M={M}, p={P}, float64, 1 thread")
-    print("(scan/call: update then predict; fused: gp.update_predict, one read of A_inv fewer)")
-    print(f"{'model':>14} {'d':>4} {'scan µs':>9} {'fused scan':>10} {'call µs':>9} "
-          f"{'fused call':>10} {'2 calls µs':>10}")
+    print(f"FO-GPR per step (update+predict), M={M}, p={P}, float64, 1 thread, µs (medians)")
+    print("scan: update then predict; fused: gp.update_predict (one read of A_inv fewer);")
+    print("fast call: gp.fast (params once, packed state donated); jit call: jax.jit with the state")
+    print("donated, params as arrays; 2 calls: model.update then model.predict, Python floats")
+    print(f"{'model':>14} {'d':>4} {'scan':>7} {'fused scan':>10} {'fast call':>9} {'jit call':>9} "
+          f"{'2 calls':>8}")
     for d in dims:
         X, Y = stream(M + T + 10, d)
         for rep in ("stable", "rank2"):
             model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=P, replacement=rep)
             ts = time_scan(model, params, X, Y, M, T, reps)
             tf = time_scan(model, params, X, Y, M, T, reps, fused=True)
-            tc, t2 = time_calls(model, params, X, Y, M, min(T, 500), reps)
-            tcf, _ = time_calls(model, params, X, Y, M, min(T, 500), reps, fused=True)
-            res["fogpr"][f"{rep}_d{d}"] = dict(scan_us=ts, fused_scan_us=tf, call_us=tc,
-                                                fused_call_us=tcf, two_calls_us=t2, d=d, M=M)
-            print(f"{'fogpr-' + rep:>14} {d:>4} {ts:9.1f} {tf:10.1f} {tc:9.1f} {tcf:10.1f} {t2:10.1f}")
+            tc = time_calls(model, params, X, Y, M, min(T, 300), reps)
+            res["fogpr"][f"{rep}_d{d}"] = dict(scan_us=ts, fused_scan_us=tf, call_us=tc["fast"],
+                                                jit_call_us=tc["jit"], two_calls_us=tc["two_calls"],
+                                                d=d, M=M)
+            print(f"{'fogpr-' + rep:>14} {d:>4} {ts:7.1f} {tf:10.1f} {tc['fast']:9.1f} {tc['jit']:9.1f} "
+                  f"{tc['two_calls']:8.1f}")
 
-    print(f"\nStandard GPR (Cholesky refit every step) vs numpy/scipy, d=6")
+    print("\nFO-GPR (stable, d=6, M=300) vs a numpy/scipy refit + predict at N=300, same rounds")
+    r = ratio_vs_numpy(reps, T=50 if q else 100)
+    res["vs_numpy_N300"] = r
+    res["speedup_vs_numpy_N300"] = r["ratio_scan"]
+    res["speedup_vs_numpy_N300_per_call"] = r["ratio_per_call"]
+    print(f"numpy {r['numpy_refit']:.0f} µs; FO-GPR per call {r['fogpr_fast_call']:.1f} µs "
+          f"({r['ratio_per_call']:.1f}x), in a scan {r['fogpr_fused_scan']:.1f} µs ({r['ratio_scan']:.1f}x)")
+
+    print("\nStandard GPR (Cholesky refit every step) vs numpy/scipy, d=6")
     print(f"{'N':>6} {'jax scan µs':>12} {'numpy µs':>10}")
     for N in Ns:
         Tn = max(3, min(T, int(3e8 / N**3)))
@@ -271,18 +369,18 @@ def main():
         res["drift"][rep] = drift(rep, drift_at)
         print(f"{rep:>8} " + " ".join(f"{res['drift'][rep][n]['rel_err']:10.1e}" for n in drift_at))
 
-    s6 = res["fogpr"].get("stable_d6")
-    if s6 and 300 in res["numpy_refit"]:
-        res["speedup_vs_numpy_N300"] = res["numpy_refit"][300]["us"] / s6["scan_us"]
-        print(f"\nFO-GPR (stable, scan) vs numpy refit at N=300: {res['speedup_vs_numpy_N300']:.0f}x")
-
     res["meta"] = dict(
         quick=q, machine=platform.machine(), processor=platform.processor(), cpu_count=os.cpu_count(),
-        python=platform.python_version(), jax=jax.__version__, numpy=np.__version__,
-        scipy=scipy.__version__, xla_flags=os.environ.get("XLA_FLAGS"),
-        loadavg=os.getloadavg(), time=time.strftime("%Y-%m-%d %H:%M:%S"),
+        cpu_pinned=CPU, python=platform.python_version(), jax=jax.__version__, numpy=np.__version__,
+        scipy=scipy.__version__, xla_flags=os.environ.get("XLA_FLAGS"), mjx_flags=args.mjx_flags,
+        loadavg=os.getloadavg(), time=time.strftime("%Y-%m-%d %H:%M:%S"), reps=reps,
+        note="medians over interleaved repeats; params are scan arguments (not constants); "
+             "fogpr[].call_us is the fast per-call path (gp.fast); speedup_vs_numpy_N300 is the "
+             "fused scan, _per_call the fast call, both in the same rounds as numpy",
     )
-    out = args.out or os.path.join(os.path.dirname(__file__), "results", "gp_quick.json" if q else "gp.json")
+    default = os.path.join(os.path.dirname(__file__), "out" if q else "results", "gp_quick.json" if q else "gp.json")
+    out = args.out or default
+    os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
         json.dump(res, f, indent=1)
     print(f"saved {out}")
