@@ -148,7 +148,7 @@ def images(tasks, robot: bool, out_dir: Path) -> list[dict]:
                      f"robot {'on' if robot else 'off'}, azimuth {cfg.azimuth:g}°, elevation "
                      f"{cfg.elevation:g}°, {cfg.distance:g} m", fontsize=9)
         path = out_dir / f"camera_{name}.png"
-        fig.savefig(path, dpi=80)
+        fig.savefig(path, dpi=80, bbox_inches="tight")
         plt.close(fig)
         print(f"wrote {path} (clipped {clipped}, culled {culled} triangles over the motion)")
         summary.append(dict(task=name, robot=robot, image=str(path.relative_to(ROOT)), clipped=clipped,

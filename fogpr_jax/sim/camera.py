@@ -218,7 +218,8 @@ class Mesh(NamedTuple):
     Attributes:
       verts: (V, 3) vertex positions in the frame of their owner [m].
       tris: (T, 3) vertex indices.
-      owner: (V,) index of the rigid body (gripper or robot geom) each vertex moves with.
+      owner: (V,) index of the rigid body (a gripper, or a body of the robot's chain) each
+        vertex moves with.
     """
 
     verts: np.ndarray
@@ -236,7 +237,8 @@ class CameraObs(NamedTuple):
         where nothing was drawn.
       uv: (N, 2) true image coordinates of the points [px] (before quantisation).
       z: (N,) true depth of the points [m].
-      n_clipped: () int32, triangles drawn clipped to the raster window.
+      n_clipped: () int32, triangles drawn clipped to their raster window, or left out beyond a
+        rigid size class's share of camera-facing triangles.
       n_culled: () int32, triangles dropped at the near plane.
     """
 
@@ -453,9 +455,7 @@ def _geom_mesh(gtype: int, size) -> tuple[np.ndarray, np.ndarray]:
         return capsule_mesh(float(size[0]), float(size[1]))
     if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
         return capsule_mesh(float(size[0]), 0.0)
-    if gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:  # a capsule-shaped stand-in
-        return capsule_mesh(float(size[0]), float(size[1]))
-    raise ValueError(f"the camera draws boxes, capsules, spheres and cylinders; got geom type {gtype}")
+    raise ValueError(f"the camera draws box, capsule and sphere geoms; got geom type {gtype}")
 
 
 def _merge(parts) -> Mesh:

@@ -258,7 +258,7 @@ def test_depth_noise_std_follows_the_kinect_model_within_4_sigma(sheet, view):
 
 
 @pytest.mark.slow
-def test_plain_jit_and_vmap_agree_over_worlds_and_camera_poses(sheet, observe):
+def test_jit_and_vmap_agree_with_the_unbatched_call_over_worlds_and_camera_poses(sheet, observe):
     env = sheet
     p = env.default_params()
     s0 = env.initial_state()
@@ -270,13 +270,12 @@ def test_plain_jit_and_vmap_agree_over_worlds_and_camera_poses(sheet, observe):
     poses = [camera.params_from_config(c.replace(azimuth=a, lookat=centre, lookat_offset=(0.0, 0.0, 0.0)))
              for a in (-90.0, -60.0, -120.0)]
     keys = jax.random.split(jax.random.key(4), 3)
-    plain = env.observe(states[1], p, keys[1], camera=poses[1])  # op by op
+    # (Op by op, the first call compiles every primitive: ~20 s on a busy 2-core machine; the
+    # plain call is checked on the rope, whose camera draws two boxes.)
     single = [observe(s, k, cp) for s, k, cp in zip(states, keys, poses)]
     S = jax.tree.map(lambda *a: jnp.stack(a), *states)
     CP = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *poses)
     batch = jax.jit(jax.vmap(lambda s, k, cp: env.observe(s, p, k, camera=cp)))(S, keys, CP)
-    np.testing.assert_allclose(np.asarray(single[1].points), np.asarray(plain.points), atol=1e-12)
-    np.testing.assert_array_equal(np.asarray(single[1].mask), np.asarray(plain.mask))
     for b, o in enumerate(single):
         np.testing.assert_allclose(np.asarray(batch.points[b]), np.asarray(o.points), atol=1e-12)
         np.testing.assert_array_equal(np.asarray(batch.mask[b]), np.asarray(o.mask))
@@ -290,7 +289,7 @@ def test_the_three_sensors_give_the_same_observation_to_the_tracker(sheet, obser
     s = env.initial_state()
     key = jax.random.key(5)
     # "noisy" (the default of sim.load) is today's formula, key for key.
-    k_n, k_d = jax.random.split(key)
+    k_n, _ = jax.random.split(key)
     x = env.points(s)
     noisy = env.observe(s, p, key, sensor="noisy")
     np.testing.assert_array_equal(np.asarray(noisy.points), np.asarray(x + 1e-3 * jax.random.normal(k_n, x.shape, x.dtype)))
@@ -308,13 +307,16 @@ def test_the_three_sensors_give_the_same_observation_to_the_tracker(sheet, obser
         assert bool(jnp.all(jnp.isfinite(est)))
 
 
-def test_the_rope_through_the_camera_hides_its_ends_in_the_grippers():
+def test_the_rope_through_the_camera_hides_its_ends_in_the_grippers_plain_as_jitted():
     env = sim.load("synthetic", sensor="camera")
     p = env.default_params()
     s = env.reset(jax.random.key(0), p)
     o = jax.jit(env.observe)(s, p, jax.random.key(1))
     assert not bool(o.mask[0]) and not bool(o.mask[-1])  # the ends sit inside the grippers' boxes
     assert bool(jnp.all(o.mask[1:-1]))
+    plain = env.observe(s, p, jax.random.key(1))  # op by op
+    np.testing.assert_allclose(np.asarray(plain.points), np.asarray(o.points), atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(plain.mask), np.asarray(o.mask))
     assert env.observe(s, p, jax.random.key(1), sensor="exact").mask.all()
 
 
