@@ -166,9 +166,21 @@ def _clip_per_gripper(dp: jax.Array, n_grippers: int, max_speed):
     return (d * scale).reshape(dp.shape), jnp.any(scale < 1.0)
 
 
-def _data_radius(model_state, dtype):
-    """RMS norm of the stored inputs (1 for models that store none, or before any point)."""
+def _radius_inputs(model_state):
+    """What :func:`_data_radius` reads: the stored inputs and their mask (or nothing)."""
     X, mask = getattr(model_state, "X", None), getattr(model_state, "mask", None)
+    return (X, mask) if X is not None and mask is not None else ()
+
+
+def _data_radius(model_state, dtype):
+    """RMS norm of the stored inputs (1 for models that store none, or before any point).
+
+    ``model_state`` is a model state or ``(X, mask)``.
+    """
+    if isinstance(model_state, tuple) and not hasattr(model_state, "_fields"):
+        X, mask = model_state if model_state else (None, None)
+    else:
+        X, mask = getattr(model_state, "X", None), getattr(model_state, "mask", None)
     if X is None or mask is None:
         return jnp.asarray(1.0, dtype)
     n = jnp.sum(mask)
@@ -267,7 +279,11 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
 
         q = cp.eta * (x_goal - x) / cp.dx_scale
         q_norm = jnp.linalg.norm(q)
-        radius = cp.max_query * _data_radius(model_state, dtype)
+        # The data radius is an O(M d) pass over the stored inputs that only the trust region
+        # uses: skipped while it is off (max_query = 0; the radius is then 0 either way).
+        radius = jax.lax.cond(jnp.asarray(cp.max_query) > 0,
+                              lambda ms: cp.max_query * _data_radius(ms, dtype),
+                              lambda ms: jnp.zeros((), dtype), _radius_inputs(model_state))
         clip_q = (cp.max_query > 0) & (q_norm > radius)
         q = jnp.where(clip_q, q * (radius / jnp.maximum(q_norm, jnp.finfo(dtype).tiny)), q)
         mean, var = model.predict(model_state, params.gp, q)
