@@ -3,7 +3,8 @@
 Usage:
   python benchmarks/bench_gp.py            # full run
   python benchmarks/bench_gp.py --quick    # small sizes, few reps (a smoke run, benchmarks/out/)
-  options: --mjx-flags (keep XLA's MJX CPU flag), --cpu N (CPU to pin to)
+  options: --mjx-flags (keep XLA's MJX CPU flag), --async-dispatch (keep JAX's asynchronous
+  CPU dispatch; off by default, as the README's robot loop), --cpu N (CPU to pin to)
 
 One CPU thread: the process is pinned to one CPU before JAX starts, so XLA's intra-op pool has
 a single thread (XLA_FLAGS has no thread-count flag: ``intra_op_parallelism_threads=1`` there
@@ -28,11 +29,14 @@ def _args():
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/gp.json; "
                                                 "--quick: benchmarks/out/gp_quick.json)")
     ap.add_argument("--mjx-flags", action="store_true", help="keep XLA's MJX CPU flag")
+    ap.add_argument("--async-dispatch", action="store_true",
+                    help="keep JAX's asynchronous CPU dispatch (default here: off, as the README's robot loop)")
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last allowed)")
     return ap.parse_args()
 
 
-ARGS = _args() if __name__ == "__main__" else argparse.Namespace(quick=True, out=None, mjx_flags=True, cpu=None)
+ARGS = _args() if __name__ == "__main__" else argparse.Namespace(quick=True, out=None, mjx_flags=True, cpu=None,
+                                                                async_dispatch=True)
 if __name__ == "__main__":
     _allowed = sorted(os.sched_getaffinity(0))
     CPU = _allowed[-1] if ARGS.cpu is None else ARGS.cpu
@@ -52,13 +56,16 @@ import fogpr_jax  # noqa: E402
 fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
 import jax  # noqa: E402
+
+if __name__ == "__main__" and not ARGS.async_dispatch:
+    jax.config.update("jax_cpu_enable_async_dispatch", False)  # per-call rows: as a robot loop
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 import scipy.linalg  # noqa: E402
 
 from fogpr_jax import gp  # noqa: E402
-from fogpr_jax.gp import fast  # noqa: E402
+from fogpr_jax.gp.fast import device_params  # noqa: E402
 
 P = 6
 
@@ -129,7 +136,7 @@ def scan_fn(model, fused=False):
 
 
 def device(params):
-    return fast.device_params(params, jnp.float64)
+    return device_params(params, jnp.float64)
 
 
 def warm_state(model, params, X, Y, n_fill):
@@ -156,7 +163,7 @@ def call_fns(model, params, X, Y, n_fill, T):
     s = warm_state(model, params, X, Y, n_fill)
     Xs = [jnp.asarray(x) for x in X[n_fill:n_fill + T]]
     Ys = [jnp.asarray(y) for y in Y[n_fill:n_fill + T]]
-    fm = fast.fast(model)
+    fm = gp.fast(model)
     fp = fm.params(params)
     jit_step = jax.jit(step_fn(model, fused=True), donate_argnums=0)
     dp = device(params)
@@ -217,7 +224,12 @@ def time_numpy(X, Y, N, T, reps):
 
 
 def time_vmap(model, params, X, Y, B, reps):
-    """µs per vmapped update+predict step of B independent full models (one jitted call)."""
+    """µs per vmapped update+predict step of B independent full models (one jitted call).
+
+    The model is specialised to the params (no adaptation branch): with the branch compiled
+    in, its scratch memory (~7 MB per model at M = 300) is allocated for all B models.
+    """
+    model = model.specialize(params)
     step = jax.vmap(step_fn(model), in_axes=(0, None, 0, 0, 0))
     step = jax.jit(step, donate_argnums=0)
     M = model_capacity(model, params)
@@ -373,6 +385,7 @@ def main():
         quick=q, machine=platform.machine(), processor=platform.processor(), cpu_count=os.cpu_count(),
         cpu_pinned=CPU, python=platform.python_version(), jax=jax.__version__, numpy=np.__version__,
         scipy=scipy.__version__, xla_flags=os.environ.get("XLA_FLAGS"), mjx_flags=args.mjx_flags,
+        async_dispatch=bool(jax.config.read("jax_cpu_enable_async_dispatch")),
         loadavg=os.getloadavg(), time=time.strftime("%Y-%m-%d %H:%M:%S"), reps=reps,
         note="medians over interleaved repeats; params are scan arguments (not constants); "
              "fogpr[].call_us is the fast per-call path (gp.fast); speedup_vs_numpy_N300 is the "

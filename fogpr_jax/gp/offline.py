@@ -28,4 +28,16 @@ def offline(model: Model) -> Model:
         return jax.lax.cond(learning, lambda s: model.update(s, params, dx, dp), lambda s: s, state)
 
     check = model.check or _common.check_params
-    return model._replace(update=_common.checked(update, check), name="offline_" + model.name)
+    variants = {}
+
+    def specialize(params):
+        inner = model.specialize(params) if model.specialize is not None else model
+        if inner is model:
+            return wrapped
+        if id(inner) not in variants:
+            variants[id(inner)] = (offline(inner), inner)
+        return variants[id(inner)][0]
+
+    wrapped = model._replace(update=_common.checked(update, check), name="offline_" + model.name,
+                             specialize=specialize)
+    return wrapped

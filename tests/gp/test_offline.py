@@ -31,3 +31,16 @@ def test_offline_model_freezes_after_learn_until_updates(stream):
     batch = gp.batch_params(gp.GPParams(learn_until=jnp.array([5, 12, -1])))
     counts = jax.vmap(lambda p: run(p, 40).n_updates)(batch)
     np.testing.assert_array_equal(np.asarray(counts), [5, 12, 40])
+
+
+def test_offline_specialises_to_an_offline_model():
+    base = gp.fogpr(max_capacity=8, dim_x=2, dim_y=1)
+    model = gp.offline(base)
+    params = gp.GPParams(capacity=8, learn_until=3)
+    fixed = model.specialize(params)
+    assert fixed is not model and fixed.name == "offline_fogpr" and fixed.specialize(params) is fixed
+    assert model.specialize(params._replace(hyper_every=2)) is model
+    s = fixed.init(params)
+    for t in range(6):
+        s = fixed.update(s, params, np.array([0.1 * t, 0.0]), np.array([float(t)]))
+    assert int(s.n_updates) == 3  # still stops learning at learn_until
