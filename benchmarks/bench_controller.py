@@ -23,10 +23,11 @@ the median.
 
 XLA's MJX CPU flag (``--xla_cpu_use_fusion_emitters=false``, added by ``fogpr_jax.setup()``)
 selects older loop emitters that run FO-GPR's rank-2 pass ~2x slower; a robot loop has no MJX
-in it, so it is off here unless ``--mjx-flags`` (the README's robot-loop section says the same).
+in it, so it is off here unless ``--mjx-flags``. JAX's asynchronous CPU dispatch is off unless
+``--async-dispatch`` (the README's robot-loop section sets both the same way).
 
 Usage:
-  python benchmarks/bench_controller.py [--quick] [--mjx-flags] [--cpu N]
+  python benchmarks/bench_controller.py [--quick] [--mjx-flags] [--async-dispatch] [--cpu N]
 Prints tables; saves benchmarks/results/controller.json (``--quick``: benchmarks/out/).
 """
 
@@ -45,6 +46,8 @@ def _args():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small sizes, few rounds (smoke run)")
     ap.add_argument("--mjx-flags", action="store_true", help="keep XLA's MJX CPU flag (older emitters)")
+    ap.add_argument("--async-dispatch", action="store_true",
+                    help="keep JAX's asynchronous CPU dispatch (default here: off, as the README's robot loop)")
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last allowed)")
     ap.add_argument("--rounds", type=int, default=None)
     ap.add_argument("--only", default="", help="comma list: controller, cycle (default both)")
@@ -74,6 +77,11 @@ if ARGS is not None:
     fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
 import jax  # noqa: E402
+
+if ARGS is not None and not ARGS.async_dispatch:
+    # A robot loop fetches each command at once: run each call on the calling thread. (Async
+    # dispatch hands it to a worker thread: on one pinned CPU that is ~40 µs of switching.)
+    jax.config.update("jax_cpu_enable_async_dispatch", False)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 

@@ -2,6 +2,7 @@
 
 from fogpr_jax.gp._common import Model, update_predict
 from fogpr_jax.gp.exact import ExactGPState, standard_gpr
+from fogpr_jax.gp.fast import FastModel, FastParams, fast
 from fogpr_jax.gp.fogpr import REPLACEMENTS, FOGPRState, adapt_hyper, fogpr, refactor
 from fogpr_jax.gp.hyper import nlml, nlml_grad
 from fogpr_jax.gp.forgetting import FORGETTING, max_rowsum, min_contribution, oldest
@@ -13,6 +14,7 @@ from fogpr_jax.gp.registry import KINDS, make
 
 __all__ = [
     "Model", "update_predict", "GPParams", "batch_params", "make", "KINDS",
+    "fast", "FastModel", "FastParams",
     "fogpr", "FOGPRState", "refactor", "REPLACEMENTS",
     "adapt_hyper", "nlml", "nlml_grad",
     "standard_gpr", "ExactGPState", "linear", "LinearState", "offline",

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fogpr_jax import control, features, gp
-from fogpr_jax.gp import fast
+from fogpr_jax.gp.fast import Packer, device_params
 
 DX, DY = 6, 6
 
@@ -199,7 +199,7 @@ def test_robot_cycle_does_not_recompile_on_the_second_call_and_checks_its_inputs
 def test_fast_model_calls_equal_the_model_calls(rng):
     model = gp.fogpr(max_capacity=10, dim_x=3, dim_y=2)
     params = gp.GPParams(capacity=10, sigma_n=1e-2)
-    fm = fast.fast(model)
+    fm = gp.fast(model)
     p = fm.params(params)
     s, ref = fm.init(p), model.init(params)
     X = walk(rng, 25, 3)
@@ -222,15 +222,15 @@ def test_fast_model_calls_equal_the_model_calls(rng):
 def test_packer_round_trips_every_leaf_and_device_params_fixes_dtypes():
     tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": jnp.zeros((2000,)), "c": jnp.array([1, 2], jnp.int32),
             "d": jnp.array(True), "e": jnp.zeros((3, 0)), "k": jax.random.key(0)}
-    pk = fast.Packer(tree, big=1024)
+    pk = Packer(tree, big=1024)
     packed = pk.pack(tree)
     assert len(packed.big) == 2 and len(packed.small) == 3  # b and the typed key; f64, i32, bool
     back = pk.unpack(packed)
     for name in ("a", "b", "c", "d", "e"):
         np.testing.assert_array_equal(np.asarray(back[name]), np.asarray(tree[name]))
         assert back[name].dtype == tree[name].dtype and back[name].shape == tree[name].shape
-    p = fast.device_params(control.ServoParams(gp.GPParams(sigma_rbf=1, capacity=30.0)), jnp.float64)
+    p = device_params(control.ServoParams(gp.GPParams(sigma_rbf=1, capacity=30.0)), jnp.float64)
     assert p.gp.sigma_rbf.dtype == jnp.float64 and not p.gp.sigma_rbf.weak_type
     assert p.gp.capacity.dtype == jnp.int32 and p.ctrl.warmup_steps.dtype == jnp.int32
     with pytest.raises(ValueError, match="GPParams.capacity must be an integer"):
-        fast.device_params(gp.GPParams(capacity=2.5))
+        device_params(gp.GPParams(capacity=2.5))
