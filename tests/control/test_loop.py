@@ -1,7 +1,5 @@
 """The compiled robot-loop path (control/loop.py, gp/fast.py) against the pieces called one by one."""
 
-import contextlib
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,22 +9,6 @@ from fogpr_jax import control, features, gp
 from fogpr_jax.gp.fast import Packer, device_params
 
 DX, DY = 6, 6
-
-
-@contextlib.contextmanager
-def compiles():
-    """Count XLA compilations in the block (jax.monitoring's public backend-compile event)."""
-    n = [0]
-
-    def listener(event, duration, **kwargs):
-        if event == "/jax/core/compile/backend_compile_duration":
-            n[0] += 1
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
-        yield n
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listener)
 
 
 def tree_close(a, b, rtol):
@@ -73,16 +55,16 @@ def test_robot_loop_equals_the_servo_step_with_keys_split_by_hand(setting, rng):
     assert int(got.servo.model.n_updates) > 10  # replacements happened
 
 
-def test_robot_loop_does_not_recompile_on_later_calls_or_new_params_of_the_same_kind(setting, rng):
+def test_robot_loop_does_not_recompile_on_later_calls_or_new_params_of_the_same_kind(setting, rng, count_compiles):
     _, ctrl, params = setting
     loop = control.robot_loop(ctrl)
     p = loop.params(params)
     state = loop.init(p, jax.random.PRNGKey(0))
     xs = walk(rng, 6)
-    with compiles() as first:
+    with count_compiles() as first:
         state, _ = loop.step(state, p, xs[0], xs[-1])
     assert first[0] >= 1
-    with compiles() as later:
+    with count_compiles() as later:
         for x in xs[1:4]:
             state, _ = loop.step(state, p, x, xs[-1])
         # Python floats where the first params had other numbers: converted to the same dtypes
@@ -173,7 +155,7 @@ def test_robot_cycle_equals_tracker_features_and_servo_called_one_by_one(rng, ta
     assert int(got.servo.t) == len(pts)
 
 
-def test_robot_cycle_does_not_recompile_on_the_second_call_and_checks_its_inputs(rng):
+def test_robot_cycle_does_not_recompile_on_the_second_call_and_checks_its_inputs(rng, count_compiles):
     spec = features.make_spec("rolled_towel")
     ctrl = control.servo(gp.fogpr(max_capacity=8, dim_x=spec.dim, dim_y=DY), 2)
     params = control.ServoParams(gp.GPParams(capacity=8), control.ControlParams())
@@ -183,7 +165,7 @@ def test_robot_cycle_does_not_recompile_on_the_second_call_and_checks_its_inputs
     pts, seen = _frames(rng, 4, 5)
     xg = np.zeros(spec.dim)
     state, _ = cyc.step(state, p, pts[0], seen[0], xg)
-    with compiles() as n:
+    with count_compiles() as n:
         for t in range(1, 4):
             state, dp = cyc.step(state, p, pts[t], seen[t], xg)
         np.asarray(dp)

@@ -120,12 +120,11 @@ def test_bad_input_raises_clear_errors(specs):
         F.compute("rolled_towel", np.zeros((3, 3)), np.ones(3, bool))
 
 
-def test_a_second_call_with_new_points_does_not_recompile(batch):
+def test_a_second_call_with_new_points_does_not_recompile(batch, count_compiles):
     f = jax.jit(F.compute, static_argnums=0)
     spec = F.make_spec("rolled_towel")
     pts, mask = batch
     f(spec, pts[0], mask[0])
-    # jit caches are shared by every jit of F.compute in the session: count what this call adds
-    n = f._cache_size()
-    f(F.make_spec("rolled_towel"), pts[1] + 1.0, mask[1])  # equal spec, new data
-    assert f._cache_size() == n
+    with count_compiles() as n:
+        f(F.make_spec("rolled_towel"), pts[1] + 1.0, mask[1])  # equal spec, new data
+    assert n[0] == 0

@@ -1,31 +1,7 @@
-"""Shared data streams, the exact-GP oracle (numpy float64) and a compile counter for the GP tests."""
+"""Shared data streams and the exact-GP oracle (numpy float64) for the GP tests."""
 
-import contextlib
-
-import jax
 import numpy as np
 import pytest
-
-_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
-
-
-@contextlib.contextmanager
-def compiles():
-    """Count XLA compilations inside the block, from jax.monitoring's public compile event.
-
-    Yields a one-element list whose entry is the number of backend compilations so far.
-    """
-    n = [0]
-
-    def listener(event, duration, **kwargs):
-        if event == _COMPILE_EVENT:
-            n[0] += 1
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
-        yield n
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listener)
 
 
 def make_stream(n, d=6, p=6, step=0.03, seed=0):
@@ -75,7 +51,3 @@ def oracle():
     return exact_from_state
 
 
-@pytest.fixture
-def count_compiles():
-    """The :func:`compiles` context manager (``with count_compiles() as n: ...; n[0]``)."""
-    return compiles
