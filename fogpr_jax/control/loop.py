@@ -32,7 +32,7 @@ FO-GPR's rank-2 update pass ~2x slower (``benchmarks/bench_controller.py``).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -137,6 +137,12 @@ class _Compiled:
             hit = self.ctrls[id(special)] = (self.ctrl.with_model(special), special)
         return hit[0]
 
+    def pack(self, state) -> Packed:
+        """A packed copy of ``state`` (the packer is fixed by the first state packed)."""
+        if self.state_packer is None:
+            self.state_packer = Packer(state, self.big)
+        return _fresh(self.state_packer.pack(state))
+
     def fn(self, params: FastParams, flags: tuple, body):
         key = (params._key, flags)
         hit = self.fns.get(key)
@@ -182,9 +188,7 @@ class RobotLoop:
 
     def pack(self, state: LoopState, params: FastParams) -> Packed:
         """A copy of a :class:`LoopState` as a packed state (the original stays valid)."""
-        if self._c.state_packer is None:
-            self._c.state_packer = Packer(state, self._c.big)
-        return _fresh(self._c.state_packer.pack(state))
+        return self._c.pack(state)
 
     def unpack(self, state: Packed) -> LoopState:
         """The :class:`LoopState` (servo state and key) held in a packed state."""
@@ -265,9 +269,7 @@ class RobotCycle:
 
     def pack(self, state: CycleState, params: FastParams) -> Packed:
         """A copy of a :class:`CycleState` as a packed state (the original stays valid)."""
-        if self._c.state_packer is None:
-            self._c.state_packer = Packer(state, self._c.big)
-        return _fresh(self._c.state_packer.pack(state))
+        return self._c.pack(state)
 
     def unpack(self, state: Packed) -> CycleState:
         """The :class:`CycleState` held in a packed state."""
