@@ -75,10 +75,10 @@ def controller():
     d = _load("controller")
     if not d:
         return ""
-    rows = [(r["kind"], r["d"], r["M"], f"{r['per_call_us']:.0f}", f"{r['in_scan_us']:.0f}",
-             f"{r['rate_hz']:.0f}") for r in d["rows"]]
+    rows = [(r["kind"], r.get("replacement") or "—", r["d"], r["M"], f"{r['per_call_us']:.0f}",
+             f"{r['in_scan_us']:.0f}", f"{r['rate_hz']:.0f}") for r in d["rows"]]
     return "\n".join(["**Controller step** (learn + predict + sample; one thread)",
-                      _table(["model", "d", "M", "µs per call", "µs in a scan", "Hz per call"],
+                      _table(["model", "replacement", "d", "M", "µs per call (robot_loop)", "µs in a scan", "Hz per call"],
                              rows)])
 
 
