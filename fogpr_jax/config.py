@@ -194,7 +194,7 @@ SECTIONS: dict[str, Section] = {}
 
 
 def register_task(name: str) -> None:
-    """Allow ``task: name`` in configs (the lead's ``build_fn`` must know it)."""
+    """Allow ``task: name`` in configs (``experiment.build_fn`` must know it)."""
     if name not in TASKS:
         TASKS.append(name)
 

@@ -503,7 +503,7 @@ def _maybe_register_synthetic() -> None:
     if "synthetic" in _REGISTRY:
         return
     try:
-        from fogpr_jax.sim import synthetic  # written by the lead
+        from fogpr_jax.sim import synthetic
     except ImportError:
         return
     if hasattr(synthetic, "make_synthetic"):
