@@ -26,24 +26,27 @@ import platform
 import sys
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import fogpr_jax
+from fogpr_jax import control, experiment, features, gp
+from fogpr_jax.gp import exact, mean
+from fogpr_jax.gp.synthetic import ar1_walk
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import _common  # noqa: E402
+import _common
 
 NAME = "exp1_timing"
 
 
 def stream(n: int, dim_x: int, dim_y: int, seed: int = 0, rho: float = 0.99, step: float = 0.15):
-    """(X (n, dim_x), Y (n, dim_y)): an AR(1) walk (stationary std ≈ step / sqrt(1-ρ²)) and a
-    smooth map of it."""
-    import numpy as np
-
+    """(X (n, dim_x), Y (n, dim_y)): the AR(1) walk of ``fogpr_jax.gp.synthetic`` (stationary
+    std ≈ step / sqrt(1-ρ²)) and a bounded smooth map of it, tanh(B x / sqrt(dim_x))."""
     r = np.random.default_rng(seed)
-    X = np.empty((n, dim_x))
-    x = np.zeros(dim_x)
-    for t in range(n):
-        x = rho * x + step * r.normal(size=dim_x)
-        X[t] = x
+    X = ar1_walk(r, n, dim_x, rho=rho, step=step)
     B = r.normal(size=(dim_y, dim_x))
     return X, np.tanh(X @ B.T / np.sqrt(dim_x))
 
@@ -55,11 +58,6 @@ def standard_state(model, params, X, Y):
     Filling by N real updates costs O(N⁴) (a Cholesky per update): minutes at N = 1000 on this
     CPU. tests/test_experiments.py checks this shortcut against the real updates.
     """
-    import jax
-    import jax.numpy as jnp
-
-    from fogpr_jax.gp import exact, mean
-
     X, Y = jnp.asarray(X), jnp.asarray(Y)
     n = X.shape[0]
     s0 = model.init(params)
@@ -76,8 +74,6 @@ def standard_state(model, params, X, Y):
 
 
 def best_time(f, args, reps: int) -> float:
-    import jax
-
     jax.block_until_ready(f(*args))  # compile + warm
     ts = []
     for _ in range(reps):
@@ -88,12 +84,6 @@ def best_time(f, args, reps: int) -> float:
 
 
 def measure(cfg: dict) -> dict:
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from fogpr_jax import control, experiment, features, gp
-
     env = experiment.build_env({"task": cfg["scene"], "backend": "c"})
     spec = features.make_spec(env.feature, **dict(env.feature_kwargs))
     dim_x, n_grip = spec.dim, env.n_grippers
@@ -165,8 +155,6 @@ def measure(cfg: dict) -> dict:
 
 
 def figure(res: dict, out: Path) -> list[tuple[Path, str]]:
-    import numpy as np
-
     rows = res["rows"]
     n = np.array([r["N"] for r in rows])
     fig, (a, b) = _common.new_figure(2)
@@ -186,18 +174,14 @@ def figure(res: dict, out: Path) -> list[tuple[Path, str]]:
     b.set(xlabel="observations", ylabel="points stored", title="stored points")
     b.legend(fontsize=7)
     p = _common.save_figure(fig, out / "time_per_iteration.png")
-    return [(p, f"Time per iteration vs data size N (jitted, best of reps; {res['scene']} features, "
-                f"{res['dim_x']}-D input, {res['dim_y']}-D output): standard GPR grows with N, "
-                f"FO-GPR stays flat once it holds M = {res['M']} points (right: points stored).")]
+    return [(p, (f"Time per iteration vs data size N (jitted, best of reps; {res['scene']} features, "
+                 f"{res['dim_x']}-D input, {res['dim_y']}-D output): standard GPR grows with N, "
+                 f"FO-GPR stays flat once it holds M = {res['M']} points (right: points stored)."))]
 
 
 def main(argv=None) -> dict:
     args = _common.parser(__doc__).parse_args(argv)
-    import fogpr_jax
-
     fogpr_jax.setup()
-    import jax
-
     cfg = _common.load_plain_config(NAME, args.quick, args.overrides)
     out, _ = _common.out_dirs(NAME, args)
     with _common.Timer() as wall:
@@ -208,15 +192,15 @@ def main(argv=None) -> dict:
     table = _common.markdown_table(res["rows"], cols)
     last = res["rows"][-1]
     text = [
-        f"FO-GPR (M = {res['M']}) vs standard GPR (keeps all N) on one stream; features of the "
-        f"`{res['scene']}` scene. Mode: {'quick' if args.quick else 'default'}; "
-        f"{platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
-        f"device(s), jax {jax.__version__}; wall time {wall.s:.0f} s. Timings: fastest of "
-        f"{cfg['reps']} warm calls (the machine was shared: noisy).",
+        (f"FO-GPR (M = {res['M']}) vs standard GPR (keeps all N) on one stream; features of the "
+         f"`{res['scene']}` scene. Mode: {'quick' if args.quick else 'default'}; "
+         f"{platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
+         f"device(s), jax {jax.__version__}; wall time {wall.s:.0f} s. Timings: fastest of "
+         f"{cfg['reps']} warm calls (the machine was shared: noisy)."),
         table,
-        f"At N = {last['N']}: standard GPR {last['standard_step_ms']:.2f} ms per update+predict, "
-        f"FO-GPR {last['fogpr_step_ms']:.2f} ms "
-        f"({last['standard_step_ms'] / last['fogpr_step_ms']:.1f}x).",
+        (f"At N = {last['N']}: standard GPR {last['standard_step_ms']:.2f} ms per update+predict, "
+         f"FO-GPR {last['fogpr_step_ms']:.2f} ms "
+         f"({last['standard_step_ms'] / last['fogpr_step_ms']:.1f}x)."),
     ]
     md = _common.write_report(out, "Experiment 1: time per iteration", text, figs,
                               {"rows": res["rows"], "M": res["M"], "wall_s": wall.s,

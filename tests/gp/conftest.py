@@ -3,21 +3,7 @@
 import numpy as np
 import pytest
 
-
-def make_stream(n, d=6, p=6, step=0.03, seed=0):
-    """Random-walk δx (the paper's setting: slowly moving features) and a smooth target δp."""
-    r = np.random.default_rng(seed)
-    # A slow AR(1) walk (ρ = 0.995, stationary std ≈ 10·step): dense, redundant inputs like the
-    # paper's feature velocities, and bounded, so a long stream stays in a fixed region.
-    xi = step * r.normal(size=(n, d))
-    X = np.empty((n, d))
-    x = np.zeros(d)
-    for t in range(n):
-        x = 0.995 * x + xi[t]
-        X[t] = x
-    B = r.normal(size=(p, d))
-    Y = np.sin(X @ B.T) + 0.5 * X[:, :p] if p <= d else np.sin(X @ B.T)
-    return X, Y
+from fogpr_jax.gp.synthetic import smooth_stream
 
 
 def exact_gp(X, Y, W, sigma_rbf, sigma_n, xq):
@@ -43,7 +29,8 @@ def exact_from_state(state, params, xq):
 
 @pytest.fixture(scope="session")
 def stream():
-    return make_stream
+    """``stream(n, step=..., seed=...) -> (X, Y)``: the AR(1) walk of fogpr_jax.gp.synthetic."""
+    return smooth_stream
 
 
 @pytest.fixture(scope="session")
