@@ -13,8 +13,8 @@ gripper accuracy on every task. Free-floating grippers (no robot), noise-free po
 On the metric tasks (centroids, distances, point positions) 5 mm of gripper error gives 4-7 mm of
 feature error, so their 5 mm tolerance is a 5 mm gripper accuracy. On towel folding (the 135-bin
 histogram) it gives ~0.065: the histogram is ~3x as sensitive per millimetre, and a tolerance of
-0.02 would ask for ~1.5 mm. ``fogpr_jax.experiment.DEFAULT_TOL`` holds the value this script
-measures (seeds 0-15, the tuning seeds).
+0.02 would ask for ~1.5 mm. Each scene's ``tol`` in ``fogpr_jax.sim.registry.SCENES`` (its
+``env.success_tol``) holds the value this script measures (seeds 0-15, the tuning seeds).
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fogpr_jax import experiment, sim  # noqa: E402
+from fogpr_jax import sim  # noqa: E402
 from fogpr_jax import features as features_lib  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-TASKS = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable", "towel_folding")
+TASKS = sim.SCENE_NAMES  # the MuJoCo scenes
 
 
 def calibrate(task: str, offsets, seeds):
@@ -69,7 +69,7 @@ def calibrate(task: str, offsets, seeds):
     for off in offsets:
         err, err0, failed = jax.vmap(one, in_axes=(0, None))(keys, off)
         out[off] = (np.asarray(err), np.asarray(err0), int(np.sum(failed)))
-    return env.feature, out
+    return env, out
 
 
 def main(argv=None) -> int:
@@ -85,10 +85,10 @@ def main(argv=None) -> int:
     print(f"{'task':26s} {'gripper err':>11s} {'feature err median':>18s} {'p25':>8s} {'p75':>8s} "
           f"{'start err':>9s} {'tol now':>8s}", flush=True)
     for task in args.tasks:
-        feature, res = calibrate(task, offsets, seeds)
+        env, res = calibrate(task, offsets, seeds)
         for off, (err, err0, failed) in res.items():
-            tol = experiment.DEFAULT_TOL.get(feature, 5e-3)
-            rows.append(dict(task=task, feature=feature, offset_m=off, seeds=f"0-{seeds[-1]}",
+            tol = env.success_tol
+            rows.append(dict(task=task, feature=env.feature, offset_m=off, seeds=f"0-{seeds[-1]}",
                              median=float(np.median(err)), p25=float(np.percentile(err, 25)),
                              p75=float(np.percentile(err, 75)), start_error_median=float(np.median(err0)),
                              sim_failed=failed, default_tol=tol, errors=err.tolist()))

@@ -88,15 +88,11 @@ def run_sweep_config(cfg: Mapping, data_dir: Path) -> dict[str, np.ndarray]:
 
 
 def task_tol(spec) -> float:
-    """The success tolerance the rollout uses (``metrics.tol`` or the task's default)."""
-    from fogpr_jax import experiment
+    """The success tolerance the rollout uses (``metrics.tol`` or the scene's default)."""
+    from fogpr_jax.sim import registry
 
     tol = spec.structural.get("metrics.tol")
-    if tol is not None:
-        return float(tol)
-    task = spec.structural["task"]
-    feature = "peg_in_hole" if task.startswith("peg_in_hole") else task
-    return experiment.DEFAULT_TOL.get(feature, 5e-3)
+    return registry.entry(spec.structural["task"]).tol if tol is None else float(tol)
 
 
 def outcome_row(head: Mapping[str, Any], data: Mapping[str, np.ndarray], sel: np.ndarray) -> dict:

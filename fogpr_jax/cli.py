@@ -102,9 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _render_args(ren) -> None:
-    from fogpr_jax.config import TASKS  # light: fogpr_jax.sim imports mujoco (MUJOCO_GL first)
+    # The scene table imports no MuJoCo (MUJOCO_GL is set first, in _cmd_render).
+    from fogpr_jax.sim import registry
 
-    scenes = [t for t in TASKS if t != "synthetic"]
+    scenes = list(registry.mujoco_scenes())
     ren.add_argument("--scene", "--task", dest="scene", default="rolled_towel", choices=scenes,
                      metavar="NAME", help=f"MuJoCo scene: {', '.join(scenes)} (default "
                                           "rolled_towel)")

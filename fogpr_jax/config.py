@@ -16,7 +16,9 @@ the task's params pytree (``model.sigma_rbf -> params.gp.sigma_rbf``), found by 
 the params NamedTuples (``_fields``), never copied here. Numeric axes are vmapped.
 
 Extending the schema is one line per section: ``register_section(Section("model", "gp", {...}))``;
-tasks: ``register_task("my_task")``; value checks: ``register_constraint("model.lr", positive)``.
+value checks: ``register_constraint("model.lr", positive)``. The task names are the scenes of
+:mod:`fogpr_jax.sim.registry` (``fogpr_jax.sim.register`` adds one), read without importing
+MuJoCo.
 
 The user's dict is never mutated: :func:`apply_overrides` returns a copy and :func:`resolve`
 returns a frozen :class:`SweepSpec` holding derived values.
@@ -41,6 +43,8 @@ from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import yaml
 
+from fogpr_jax.sim import registry as _scenes
+
 __all__ = [
     "ConfigError",
     "Field",
@@ -50,7 +54,6 @@ __all__ = [
     "TASKS",
     "SECTIONS",
     "TOP_LEVEL",
-    "register_task",
     "register_section",
     "register_constraint",
     "positive",
@@ -160,18 +163,13 @@ class Section:
     params_class: str | None = None
 
 
-TASKS: list[str] = [
-    "synthetic",
-    "rolled_towel",
-    "plastic_sheet",
-    "peg_in_hole_stretchable",
-    "peg_in_hole_unstretchable",
-    "towel_folding",
-]
+# The task names: a live view of the scene table (fogpr_jax.sim.registry.SCENES).
+TASKS = _scenes.SCENES.keys()
 
 TOP_LEVEL: dict[str, Field] = {
     "name": Field(str, None, doc="a label for the results", axis=False),
-    "task": Field(str, "synthetic", doc="the scene/task to run (see fogpr_jax.config.TASKS)"),
+    "task": Field(str, "synthetic", choices="fogpr_jax.sim.registry:SCENES",
+                  doc="the scene/task to run (fogpr_jax.sim.registry.SCENES)"),
     "backend": Field(str, "c", choices="fogpr_jax.sim.env:BACKENDS",
                      doc="simulation backend (fogpr_jax.sim.load: MuJoCo C threads or Warp)"),
     "robot": Field(bool, False, doc="drive the grippers through the YuMi's IK (MuJoCo scenes)"),
@@ -191,12 +189,6 @@ TOP_LEVEL: dict[str, Field] = {
 }
 
 SECTIONS: dict[str, Section] = {}
-
-
-def register_task(name: str) -> None:
-    """Allow ``task: name`` in configs (``experiment.build_fn`` must know it)."""
-    if name not in TASKS:
-        TASKS.append(name)
 
 
 def register_section(section: Section) -> None:
@@ -267,7 +259,7 @@ def at_most_key(other: str) -> Constraint:
     return check
 
 
-for _k in ("model.sigma_rbf", "model.sigma_n", "model.signal_std", "controller.eta",
+for _k in ("model.sigma_rbf", "model.sigma_n", "controller.eta",
            "controller.max_speed"):
     register_constraint(_k, positive)
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",
@@ -500,10 +492,6 @@ def _check_structural(key: str, f: Field, v: Any) -> Any:
         raise ConfigError(key, f"must be >= {f.lo}, got {v}")
     if f.hi is not None and v > f.hi:
         raise ConfigError(key, f"must be <= {f.hi}, got {v}")
-    if key == "task" and v not in TASKS:
-        close = difflib.get_close_matches(v, TASKS, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(key, f"unknown task {v!r}; known tasks: {TASKS}{hint}")
     return copy.deepcopy(v) if t is dict else v
 
 

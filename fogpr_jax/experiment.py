@@ -17,28 +17,17 @@ from fogpr_jax import config as config_lib
 from fogpr_jax import gp, rollout, sim
 from fogpr_jax.sweep import Task
 
-__all__ = ["DEFAULT_TOL", "build_env", "build_model", "build_rollout", "build_fn", "apply_numeric"]
-
-
-# Success tolerance on ||x - x_goal|| by feature kind, when the config leaves metrics.tol unset:
-# the feature error of ~5 mm of gripper error on every task (benchmarks/calibrate_tolerance.py:
-# each gripper stopping 5 mm short of the scripted goal motion, median over seeds 0-15). Metric
-# features (centroids, distances, point positions): 5 mm (that offset gives 4-7 mm of them);
-# the towel's 135-bin histogram: 0.065 (that offset gives 0.065, p25-p75 0.053-0.097, of a
-# start-to-goal distance of ~1.5).
-DEFAULT_TOL = {"rolled_towel": 5e-3, "plastic_sheet": 5e-3, "peg_in_hole": 5e-3,
-               "towel_folding": 6.5e-2}
+__all__ = ["build_env", "build_model", "build_rollout", "build_fn", "apply_numeric"]
 
 
 def build_env(structural: Mapping[str, Any]):
-    """The scene named by ``task`` on ``backend`` with ``env.overrides`` and ``env.sensor``."""
+    """The scene named by ``task`` on ``backend`` with ``env.overrides`` and ``env.sensor``
+    (``backend`` and ``robot`` apply to the MuJoCo scenes; ``sim.load`` leaves them out of the
+    others)."""
     overrides = dict(structural.get("env", {}).get("overrides", {}) or {})
     sensor = structural.get("env", {}).get("sensor") or "noisy"
-    task = structural["task"]
-    if task == "synthetic":
-        return sim.load(task, sensor=sensor, **overrides)
-    return sim.load(task, backend=structural.get("backend", "c"), robot=bool(structural.get("robot", False)),
-                    sensor=sensor, **overrides)
+    return sim.load(structural["task"], backend=structural.get("backend", "c"),
+                    robot=bool(structural.get("robot", False)), sensor=sensor, **overrides)
 
 
 def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
@@ -70,7 +59,7 @@ def build_rollout(structural: Mapping[str, Any]):
     metrics = structural.get("metrics", {})
     out = structural.get("output", {})
     tol = metrics.get("tol")
-    tol = DEFAULT_TOL.get(env.feature, 5e-3) if tol is None else float(tol)
+    tol = env.success_tol if tol is None else float(tol)  # the scene's own default
     steps = int(structural.get("steps", 200))
     stride = int(out.get("trace_stride", 1)) if out.get("traces", False) else steps
     if steps % stride:

@@ -7,8 +7,8 @@ objects made without pyplot (no global state, no display needed).
 Convergence time (``conv_steps``) is the mean of ``steps_to_converge`` over the *successful*
 rollouts of a cell (NaN where none succeeded); success rate is the mean of ``success``.
 :data:`METRICS` says what each metric means and its unit; :func:`metric_legend` writes that
-for the metrics of a table (the unit of the feature error depends on the task's feature:
-:data:`ERROR_UNITS`).
+for the metrics of a table (the unit of the feature error depends on the task's feature: each
+scene's ``error_unit`` in :data:`fogpr_jax.sim.registry.SCENES`).
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from fogpr_jax import results as _results
+from fogpr_jax.sim import registry as _scenes
 
 __all__ = [
     "ReportError",
     "METRICS",
-    "ERROR_UNITS",
+    "error_unit",
     "metric_legend",
     "tasks_of",
     "ReportFiles",
@@ -51,7 +52,7 @@ _LABELS = {"model.sigma_rbf": "σ_RBF", "controller.eta": "η", "model.capacity"
            "final_error": "final feature error"}
 
 
-# metric -> (unit, meaning). "feature" is the task's feature unit (ERROR_UNITS); table cells are
+# metric -> (unit, meaning). "feature" is the task's feature unit (error_unit); table cells are
 # means over the rollouts of a row, so a 0/1 or count metric reads as a rate or a mean count.
 METRICS: dict[str, tuple[str, str]] = {
     "success": ("fraction of rollouts", "the feature error stayed below the tolerance "
@@ -84,15 +85,10 @@ METRICS: dict[str, tuple[str, str]] = {
                          "bounds"),
 }
 
-# Unit of ||x - x_goal|| per task: the norm of the task's feature vector (fogpr_jax.features).
-ERROR_UNITS: dict[str, str] = {
-    "synthetic": "m (positions of two rope points)",
-    "rolled_towel": "m (centroid and end-to-end distance)",
-    "plastic_sheet": "mixed: m (centroid) and unitless (surface variation, 0..1/3)",
-    "peg_in_hole_stretchable": "m (positions of two points)",
-    "peg_in_hole_unstretchable": "m (positions of two points)",
-    "towel_folding": "unitless (135-bin FPFH histogram of fractions; 0.02 = 2 % of its mass)",
-}
+def error_unit(task: str) -> str:
+    """The unit of ``||x - x_goal||`` on ``task``: the norm of its feature vector."""
+    e = _scenes.SCENES.get(task)
+    return e.error_unit if e is not None else "the task's feature unit"
 
 
 class ReportError(ValueError):
@@ -122,10 +118,9 @@ def metric_legend(metrics: Sequence[str], tasks: Sequence[str] = ()) -> str:
             continue
         unit, doc = METRICS[m]
         if unit == "feature":
-            units = sorted({ERROR_UNITS.get(t, "the task's feature unit") for t in tasks}) or \
-                ["the task's feature unit"]
+            units = sorted({error_unit(t) for t in tasks}) or ["the task's feature unit"]
             unit = "; ".join(units) if len(tasks) <= 1 else "; ".join(
-                f"{t}: {ERROR_UNITS.get(t, 'the feature unit')}" for t in tasks)
+                f"{t}: {error_unit(t)}" for t in tasks)
         lines.append(f"- `{m}` [{unit}]: {doc}")
     if not lines:
         return ""

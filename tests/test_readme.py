@@ -64,5 +64,5 @@ def test_the_metrics_table_gives_every_metric_its_unit():
         assert name in rows, name
         if unit != "feature":
             assert rows[name].strip() == unit, name
-    for task, unit in RP.ERROR_UNITS.items():
-        assert f"| {task} | {unit} |" in section
+    for task in C.TASKS:
+        assert f"| {task} | {RP.error_unit(task)} |" in section

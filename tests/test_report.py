@@ -149,9 +149,10 @@ def test_every_rollout_metric_has_a_meaning_and_a_unit_and_every_task_an_error_u
     from fogpr_jax.rollout import Metrics
 
     assert set(Metrics._fields) - set(RP.METRICS) == set()
-    assert set(C.TASKS) <= set(RP.ERROR_UNITS)
-    assert RP.ERROR_UNITS["towel_folding"].startswith("unitless")
-    assert RP.ERROR_UNITS["rolled_towel"].startswith("m ")
+    fallback = RP.error_unit("not a task")
+    assert all(RP.error_unit(t) != fallback for t in C.TASKS)
+    assert RP.error_unit("towel_folding").startswith("unitless")
+    assert RP.error_unit("rolled_towel").startswith("m ")
 
 
 def test_the_report_explains_its_columns_with_units(sweep_dir, tmp_path):

@@ -15,6 +15,7 @@ from fogpr_jax.features.geometry import (
     valid_points,
 )
 from fogpr_jax.features.specs import (
+    ALIASES,
     Centroid,
     ExtendedFPFH,
     FeatureSpec,
@@ -39,6 +40,6 @@ __all__ = [
     "pair_distance", "positions", "surface_variation", "surface_variation_at", "valid_points",
     "centroid_normal", "darboux_angles", "extended_fpfh", "histogram",
     "Centroid", "ExtendedFPFH", "FeatureSpec", "PairDistance", "Positions", "SurfaceVariation",
-    "compute", "make_spec", "register_spec", "spec_names",
+    "compute", "make_spec", "register_spec", "spec_names", "ALIASES",
     "TrackerParams", "TrackerState", "steady_state_std", "tracker_init", "tracker_step",
 ]

@@ -5,14 +5,18 @@ tuple of terms; ``compute`` concatenates the terms' values and ANDs their validi
 numeric settings of a term (radius, viewpoint) live in the spec rather than a params pytree on
 purpose: they define the task's feature, configs name them, and no sweep varies them.
 
-Registry (``make_spec(name, **overrides)``):
+Registry (``make_spec(name, **overrides)``), named by what the spec computes:
 
-=================  ==========================================  ====
-``rolled_towel``   [centroid, distance of ``pair``]            4-D
-``plastic_sheet``  [centroid, surface variation at ``point``]  4-D
-``peg_in_hole``    [positions of ``points`` (two indices)]     6-D
-``towel_folding``  extended FPFH, 3 × ``bins`` (45)            135-D
-=================  ==========================================  ====
+==============================  ==========================================  =====
+``centroid_pair_distance``      [centroid, distance of ``pair``]            4-D
+``centroid_surface_variation``  [centroid, surface variation at ``point``]  4-D
+``two_points``                  [positions of ``points`` (two indices)]     6-D
+``extended_fpfh``               extended FPFH, 3 × ``bins`` (45)            135-D
+==============================  ==========================================  =====
+
+The names of the scenes that use them (``rolled_towel``, ``plastic_sheet``, ``peg_in_hole``,
+``towel_folding``) are kept as aliases (:data:`ALIASES`); ``fogpr_jax.sim.registry`` says which
+scene uses which spec.
 
 Indices index into the feedback point set passed to ``compute`` (negative from the end).
 """
@@ -40,6 +44,7 @@ __all__ = [
     "make_spec",
     "register_spec",
     "spec_names",
+    "ALIASES",
 ]
 
 
@@ -245,51 +250,60 @@ def compute(spec: FeatureSpec, points, mask):
 # Registry
 
 
-def _rolled_towel(pair=(0, -1), min_fraction=1.0):
-    return FeatureSpec("rolled_towel", (Centroid(min_fraction), PairDistance(pair)))
+def _centroid_pair_distance(pair=(0, -1), min_fraction=1.0):
+    return FeatureSpec("centroid_pair_distance", (Centroid(min_fraction), PairDistance(pair)))
 
 
-def _plastic_sheet(point=0, neighbourhood=Neighbourhood("knn", k=10), min_fraction=1.0):
-    return FeatureSpec("plastic_sheet", (Centroid(min_fraction), SurfaceVariation(point, neighbourhood)))
+def _centroid_surface_variation(point=0, neighbourhood=Neighbourhood("knn", k=10), min_fraction=1.0):
+    return FeatureSpec("centroid_surface_variation", (Centroid(min_fraction), SurfaceVariation(point, neighbourhood)))
 
 
-def _peg_in_hole(points=(0, -1)):
+def _two_points(points=(0, -1)):
     if len(tuple(points)) != 2:
-        raise ValueError(f"peg_in_hole tracks two points, got points={points}")
-    return FeatureSpec("peg_in_hole", (Positions(points),))
+        raise ValueError(f"two_points tracks two points, got points={points}")
+    return FeatureSpec("two_points", (Positions(points),))
 
 
-def _towel_folding(bins=45, soft=True, neighbourhood=Neighbourhood("adaptive", radius=5.0),
+def _extended_fpfh(bins=45, soft=True, neighbourhood=Neighbourhood("adaptive", radius=5.0),
                    viewpoint=(0.0, 0.0, 10.0), min_fraction=0.9):
-    return FeatureSpec("towel_folding", (ExtendedFPFH(bins, soft, neighbourhood, viewpoint, min_fraction),))
+    return FeatureSpec("extended_fpfh", (ExtendedFPFH(bins, soft, neighbourhood, viewpoint, min_fraction),))
 
 
 _REGISTRY: dict[str, Callable[..., FeatureSpec]] = {
-    "rolled_towel": _rolled_towel,
-    "plastic_sheet": _plastic_sheet,
-    "peg_in_hole": _peg_in_hole,
-    "towel_folding": _towel_folding,
+    "centroid_pair_distance": _centroid_pair_distance,
+    "centroid_surface_variation": _centroid_surface_variation,
+    "two_points": _two_points,
+    "extended_fpfh": _extended_fpfh,
+}
+
+# Older names of the specs: the tasks that use them (make_spec accepts both).
+ALIASES: dict[str, str] = {
+    "rolled_towel": "centroid_pair_distance",
+    "plastic_sheet": "centroid_surface_variation",
+    "peg_in_hole": "two_points",
+    "towel_folding": "extended_fpfh",
 }
 
 
 def spec_names() -> tuple[str, ...]:
-    """Registered spec names."""
+    """Registered spec names (without the :data:`ALIASES`)."""
     return tuple(_REGISTRY)
 
 
 def register_spec(name: str, factory: Callable[..., FeatureSpec]) -> None:
     """Register ``factory(**overrides) -> FeatureSpec`` under ``name`` (a new task)."""
-    if name in _REGISTRY:
+    if name in _REGISTRY or name in ALIASES:
         raise ValueError(f"feature spec {name!r} is already registered")
     _REGISTRY[name] = factory
 
 
 def make_spec(name: str, **overrides: Any) -> FeatureSpec:
-    """The registered spec ``name`` with keyword overrides (e.g. ``pair=(0, -1)``).
+    """The registered spec ``name`` (or an alias) with keyword overrides (e.g. ``pair=(0, -1)``).
 
     Raises:
       ValueError for an unknown name; TypeError for an unknown override.
     """
+    name = ALIASES.get(name, name)
     if name not in _REGISTRY:
         raise ValueError(f"unknown feature spec {name!r}; registered: {', '.join(_REGISTRY)}")
     try:

@@ -16,9 +16,10 @@ control step, whose host side calls ``mujoco.rollout`` once for the whole batch 
 ``nstep = substeps``, so a rollout is one ``lax.scan`` whatever the backend.
 
 Static fields (fix shapes, closed over): ``n_grippers``, ``n_points``, ``feedback_idx``,
-``feature`` (``"rolled_towel" | "plastic_sheet" | "peg_in_hole" | "towel_folding"``),
-``feature_kwargs`` (indices into the *feedback* set, e.g. ``{"pair": (0, 4)}``), ``control_dt``,
-``max_step``. Numbers are in :class:`EnvParams`.
+``feature`` (a feature spec name, :data:`fogpr_jax.sim.registry.SCENES`), ``feature_kwargs``
+(indices into the *feedback* set, e.g. ``{"pair": (0, 4)}``), ``success_tol`` (the default
+success tolerance on the feature error), ``control_dt``, ``max_step``. Numbers are in
+:class:`EnvParams`.
 
 Gripper model: with ``robot=False`` the grippers are free mocap bodies and ``dp`` is clipped to
 ``max_step`` per gripper. With ``robot=True`` (when :mod:`fogpr_jax.sim.ik` is available) ``dp``
@@ -68,7 +69,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from fogpr_jax.sim import backends, scenes
+from fogpr_jax.sim import backends, registry, scenes
 from fogpr_jax.sim import camera as camera_lib
 
 __all__ = ["BACKENDS", "SENSORS", "EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
@@ -176,6 +177,10 @@ class Env:
     @property
     def feature_kwargs(self) -> dict:
         return dict(self.info.feature_kwargs)
+
+    @property
+    def success_tol(self) -> float:
+        return self.config.success_tol
 
     @property
     def feature_unit(self) -> float:
@@ -485,29 +490,9 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
     return dataclasses.replace(env, camera=cam)
 
 
-_REGISTRY: dict[str, Any] = {n: None for n in scenes.SCENE_NAMES}
-
-
-def register(name: str, factory) -> None:
-    """Register ``factory(**overrides) -> Env``-like under ``name``."""
-    _REGISTRY[name] = factory
-
-
-def registered() -> tuple:
-    """Names accepted by :func:`load`."""
-    _maybe_register_synthetic()
-    return tuple(_REGISTRY)
-
-
-def _maybe_register_synthetic() -> None:
-    if "synthetic" in _REGISTRY:
-        return
-    try:
-        from fogpr_jax.sim import synthetic
-    except ImportError:
-        return
-    if hasattr(synthetic, "make_synthetic"):
-        _REGISTRY["synthetic"] = synthetic.make_synthetic
+# The scene names live in one light table (no MuJoCo import): fogpr_jax.sim.registry.
+register = registry.register
+registered = registry.registered
 
 
 def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None = None,
@@ -516,7 +501,9 @@ def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None
 
     Args:
       name: one of :func:`registered` (rolled_towel, plastic_sheet, peg_in_hole_unstretchable,
-        peg_in_hole_stretchable, towel_folding, and synthetic when present).
+        peg_in_hole_stretchable, towel_folding, synthetic, and any scene added by
+        :func:`register`); ``backend``, ``robot``, ``nthread`` and ``max_worlds`` apply to the
+        MuJoCo scenes only.
       backend: ``"c"`` or ``"warp"``.
       robot: drive grippers through the YuMi IK.
       nthread: C backend rollout threads (default all cores).
@@ -526,10 +513,7 @@ def load(name: str, backend: str = "c", robot: bool = False, nthread: int | None
         mapping of its fields; None: the scene's default).
       **overrides: :class:`~fogpr_jax.sim.scenes.SceneConfig` fields (e.g. ``count=(5, 5)``).
     """
-    _maybe_register_synthetic()
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown scene {name!r}; registered: {list(_REGISTRY)}")
-    factory = _REGISTRY[name]
+    factory = registry.factory(name)
     if factory is not None:
         if sensor != "noisy" or camera is not None:
             overrides = dict(overrides, sensor=sensor, camera=camera)

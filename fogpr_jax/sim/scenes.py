@@ -28,6 +28,8 @@ from typing import Any, NamedTuple
 import mujoco
 import numpy as np
 
+from fogpr_jax.sim import registry
+
 __all__ = [
     "SceneConfig",
     "SceneInfo",
@@ -70,6 +72,10 @@ class SceneConfig:
         a metric feature (1 for centroids, positions, distances; the towel's histogram moves
         ~10x as much: median 0.05 per 6 mm step). The rollout multiplies the controller's
         ``dx_scale`` by it, so one controller setting serves every scene.
+      feature: the scene's feature spec (a ``fogpr_jax.features.make_spec`` name; it also picks
+        where the feedback points sit, see ``_feedback``); success_tol: the default success
+        tolerance on its feature error. Both default to the scene's entry in
+        :data:`fogpr_jax.sim.registry.SCENES`.
       friction: flex sliding friction (towel on the table).
       settle_time: seconds of physics (grippers still) that give the reset state.
       drag: air drag per unit mass [1/s]: each flex vertex of mass m_i feels f = -drag·m_i·v
@@ -110,6 +116,7 @@ class SceneConfig:
     friction: float = 0.5
     settle_time: float = 1.0
     feature: str = ""
+    success_tol: float = registry.METRIC_TOL
     solref_grasp: float = 0.01
     drag: float = 0.0
 
@@ -134,7 +141,7 @@ _DEFAULTS = {
     "rolled_towel": SceneConfig(
         name="rolled_towel", kind="shell", count=(13, 3), spacing=0.04, mass=0.3,
         young=1e6, poisson=0.3, thickness=0.02, damping=2e-3, radius=0.006, grasp="ends",
-        n_feedback=5, feature="rolled_towel",
+        n_feedback=5,
         goal_bias=((0.06, 0.0, 0.03), (-0.06, 0.0, 0.03)),
         # Quasi-static (see peg_in_hole below): at 2 ms x 20 the strap follows a 5 mm push by
         # 27 % within the control step and rings after (30 % of a step two steps after a stop);
@@ -147,7 +154,7 @@ _DEFAULTS = {
     "plastic_sheet": SceneConfig(
         name="plastic_sheet", kind="shell", count=(9, 6), spacing=0.04, mass=0.05,
         young=2e8, poisson=0.35, thickness=5e-4, damping=1e-3, grasp="short_edges",
-        n_feedback=25, feature="plastic_sheet",
+        n_feedback=25,
         goal_bias=((0.05, 0.0, 0.0), (-0.05, 0.0, 0.0)),
         # As the rolled towel: 36 % -> ~80 % of a push within its control step, same cost.
         drag=2.5, timestep=0.005,
@@ -162,24 +169,28 @@ _DEFAULTS = {
         name="peg_in_hole_unstretchable", kind="shell", count=(9, 9), spacing=0.03,
         vertical=True, pos=(0.0, 0.0, 0.45), mass=0.03, young=1e6, poisson=0.3,
         thickness=1e-3, damping=1e-3, grasp="top_corners", n_feedback=2,
-        feature="peg_in_hole", goal_bias=((0.0, 0.04, 0.0), (0.0, 0.04, 0.0)),
+        goal_bias=((0.0, 0.04, 0.0), (0.0, 0.04, 0.0)),
         drag=13.0, timestep=0.01, substeps=50, settle_time=3.0,
     ),
     "peg_in_hole_stretchable": SceneConfig(
         name="peg_in_hole_stretchable", kind="shell", count=(9, 9), spacing=0.03,
         vertical=True, pos=(0.0, 0.0, 0.45), mass=0.03, young=1e4, poisson=0.3,
         thickness=1e-3, damping=1e-3, grasp="top_corners", n_feedback=2,
-        feature="peg_in_hole", goal_bias=((-0.02, 0.04, 0.0), (0.02, 0.04, 0.0)),
+        goal_bias=((-0.02, 0.04, 0.0), (0.02, 0.04, 0.0)),
         drag=13.0, timestep=0.01, substeps=50, settle_time=3.0,
     ),
     # A towel lying on the table, held at the two corners of its near edge; folding lifts them.
     "towel_folding": SceneConfig(
         name="towel_folding", kind="shell", count=(9, 9), spacing=0.04, pos=(0.0, 0.0, 0.006),
         mass=0.05, young=5e4, poisson=0.3, thickness=1e-3, damping=1e-3, radius=0.005,
-        grasp="near_corners", n_feedback=0, feature="towel_folding",
+        grasp="near_corners", n_feedback=0,
         goal_bias=((0.12, 0.0, 0.08), (0.12, 0.0, 0.08)), feature_unit=10.0,
     ),
 }
+
+# The feature spec and tolerance of each scene come from the one table of scene names.
+_DEFAULTS = {n: c.replace(feature=registry.SCENES[n].feature, success_tol=registry.SCENES[n].tol)
+             for n, c in _DEFAULTS.items()}
 
 SCENE_NAMES = tuple(_DEFAULTS)
 
@@ -256,7 +267,7 @@ def _base_xml(cfg: SceneConfig) -> str:
         for n in GRIPPER_NAMES
     )
     pegs = ""
-    if cfg.feature == "peg_in_hole":
+    if cfg.feature == "two_points":
         # Non-colliding peg markers, placed at the goal by the renderer (see env.py).
         pegs = "".join(
             f'<body name="{n}" mocap="true" pos="0 0 -1"><geom type="cylinder" size="0.004 0.03" '
@@ -316,24 +327,24 @@ def _grasp(cfg: SceneConfig, ij: np.ndarray) -> tuple:
 
 def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
     nx, ny = int(ij[:, 0].max()), int(ij[:, 1].max())
-    if cfg.feature == "rolled_towel":
+    if cfg.feature == "centroid_pair_distance":
         # One vertex per cross-section, evenly along the towel between the grips.
         xs = np.unique(np.rint(np.linspace(1, nx - 1, cfg.n_feedback)).astype(int))
         mid = int(ij[:, 1].max()) // 2
         idx = tuple(_select(ij, x=int(x), y=mid, z=0)[0] for x in xs)
         return idx, {"pair": (0, len(idx) - 1)}
-    if cfg.feature == "plastic_sheet":
+    if cfg.feature == "centroid_surface_variation":
         k = int(round(np.sqrt(cfg.n_feedback)))
         xs = np.unique(np.rint(np.linspace(1, nx - 1, k)).astype(int))
         ys = np.unique(np.rint(np.linspace(0, ny, k)).astype(int))
         idx = tuple(_select(ij, x=int(x), y=int(y))[0] for x in xs for y in ys)
         return idx, {"point": len(idx) // 2}  # surface variation around the sheet's centre
-    if cfg.feature == "peg_in_hole":
+    if cfg.feature == "two_points":
         # Two hole points one row above the bottom edge, a quarter in from each side.
         xa, xb = int(round(nx / 4)), int(round(3 * nx / 4))
         idx = (_select(ij, x=xa, y=1)[0], _select(ij, x=xb, y=1)[0])
         return idx, {"points": (0, 1)}
-    if cfg.feature == "towel_folding":
+    if cfg.feature == "extended_fpfh":
         return tuple(range(len(ij))), {}
     raise ValueError(f"unknown feature {cfg.feature!r}")
 

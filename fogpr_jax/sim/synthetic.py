@@ -14,7 +14,8 @@ with rest length :math:`L` (``rope_length``), sag gain :math:`s` (``sag_gain``) 
 :math:`\beta` (``softness``). The centroid depends nonlinearly on the grippers through ``h``,
 so the rolled-towel features (centroid, end-to-end distance) are a smooth nonlinear map of the
 6-D gripper position. The default feature is the positions of two interior points (the
-peg-in-hole spec, 6-D): a square, locally invertible map. The rolled-towel feature (4-D from 6-D)
+``two_points`` spec of the peg-in-hole scenes, 6-D): a square, locally invertible map. The
+rolled towel's feature (``centroid_pair_distance``, 4-D from 6-D)
 is redundant: gripper motions that rotate the chord about its midpoint leave it unchanged, and an
 interpolating GP learns those null-space motions as a non-zero command at the goal (a drift that
 the linear baseline, a least-squares fit, averages away). It follows the same contract as the MuJoCo scenes (``reset``/``step``/
@@ -34,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fogpr_jax.sim import camera as camera_lib
+from fogpr_jax.sim import registry
 from fogpr_jax.sim.env import SENSORS
 
 __all__ = ["FEATURES", "SyntheticParams", "SyntheticState", "Obs", "SyntheticEnv", "make_synthetic", "rope_points"]
@@ -100,6 +102,7 @@ class SyntheticEnv(NamedTuple):
     control_dt: float
     max_step: float
     start_grippers: tuple
+    success_tol: float = registry.METRIC_TOL
     sensor: str = "noisy"
     camera: Any = None
 
@@ -163,7 +166,8 @@ class SyntheticEnv(NamedTuple):
         return rope_points(state.grippers, params, self.n_points)[jnp.asarray(self.feedback_idx)]
 
 
-FEATURES = ("two_points", "rolled_towel")
+# The ``feature`` options of make_synthetic -> the feature spec each one names.
+FEATURES = {"two_points": "two_points", "rolled_towel": "centroid_pair_distance"}
 
 
 def make_synthetic(
@@ -177,7 +181,7 @@ def make_synthetic(
       n_feedback: evenly spaced feedback points among them (the first and last are the ends).
       max_step: largest gripper displacement per control step (metres).
       feature: "two_points" (positions of two interior feedback points, 6-D, the default) or
-        "rolled_towel" (centroid and end-to-end distance, 4-D, redundant).
+        "rolled_towel" (the rolled towel's centroid and end-to-end distance, 4-D, redundant).
       sensor: what ``observe`` reports by default (:data:`fogpr_jax.sim.env.SENSORS`).
       camera: :class:`fogpr_jax.sim.camera.CameraConfig` or a mapping of its fields (None: the
         default ``camera.DEFAULT_CAMERAS["synthetic"]``).
@@ -185,7 +189,7 @@ def make_synthetic(
     if n_feedback < 4 or n_feedback > n_points:
         raise ValueError(f"n_feedback must be in [4, n_points={n_points}], got {n_feedback}")
     if feature not in FEATURES:
-        raise ValueError(f"feature must be one of {FEATURES}, got {feature!r}")
+        raise ValueError(f"feature must be one of {list(FEATURES)}, got {feature!r}")
     if sensor not in SENSORS:
         raise ValueError(f"sensor must be one of {SENSORS}, got {sensor!r}")
     idx = tuple(int(round(i * (n_points - 1) / (n_feedback - 1))) for i in range(n_feedback))
@@ -203,7 +207,7 @@ def make_synthetic(
         n_grippers=2,
         n_points=n_points,
         feedback_idx=idx,
-        feature="peg_in_hole" if feature == "two_points" else "rolled_towel",
+        feature=FEATURES[feature],
         feature_kwargs=(
             {"points": (n_feedback // 4, n_feedback - 1 - n_feedback // 4)}
             if feature == "two_points"
@@ -212,6 +216,7 @@ def make_synthetic(
         control_dt=1.0 / 30.0,
         max_step=max_step,
         start_grippers=start,
+        success_tol=registry.SCENES["synthetic"].tol,
         sensor=sensor,
         camera=cam,
     )

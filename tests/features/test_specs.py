@@ -17,10 +17,10 @@ def specs():
     # test_fpfh and below for jit/vmap agreement.
     return {
         # min_fraction 0: these check the arithmetic under masks (validity rules: test_tracker.py)
-        "rolled_towel": F.make_spec("rolled_towel", pair=(0, -1), min_fraction=0.0),
-        "plastic_sheet": F.make_spec("plastic_sheet", point=4, min_fraction=0.0),
-        "peg_in_hole": F.make_spec("peg_in_hole", points=(2, 7)),
-        "towel_folding": F.make_spec("towel_folding", min_fraction=0.0),
+        "rolled_towel": F.make_spec("centroid_pair_distance", pair=(0, -1), min_fraction=0.0),
+        "plastic_sheet": F.make_spec("centroid_surface_variation", point=4, min_fraction=0.0),
+        "peg_in_hole": F.make_spec("two_points", points=(2, 7)),
+        "towel_folding": F.make_spec("extended_fpfh", min_fraction=0.0),
     }
 
 
@@ -39,9 +39,26 @@ def batch():
 
 
 def test_registry_dims_and_names(specs):
-    assert set(F.spec_names()) >= {"rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding"}
+    assert set(F.spec_names()) >= {"centroid_pair_distance", "centroid_surface_variation",
+                                   "two_points", "extended_fpfh"}
     assert {k: s.dim for k, s in specs.items()} == {
         "rolled_towel": 4, "plastic_sheet": 4, "peg_in_hole": 6, "towel_folding": 135}
+
+
+def test_the_task_names_are_aliases_of_the_specs_they_use():
+    for old, new in F.ALIASES.items():
+        assert new in F.spec_names() and old not in F.spec_names()
+        assert F.make_spec(old) == F.make_spec(new) and F.make_spec(old).name == new
+    assert F.make_spec("peg_in_hole", points=(2, 7)) == F.make_spec("two_points", points=(2, 7))
+    with pytest.raises(ValueError, match="already registered"):
+        F.register_spec("peg_in_hole", lambda: None)
+
+
+def test_every_scene_names_a_registered_spec():
+    from fogpr_jax.sim import registry
+
+    for name, entry in registry.SCENES.items():
+        assert entry.feature in F.spec_names(), name
 
 
 def test_specs_are_hashable_values_that_compare_by_type_and_content():
@@ -112,7 +129,7 @@ def test_bad_input_raises_clear_errors(specs):
         F.compute(spec, np.zeros((2, 5, 3)), np.ones(5, bool))
     with pytest.raises(ValueError, match="out of range for a point set of N=3"):
         F.compute(F.make_spec("rolled_towel", pair=(0, 3)), np.zeros((3, 3)), np.ones(3, bool))
-    with pytest.raises(ValueError, match="unknown feature spec 'towel'; registered: rolled_towel"):
+    with pytest.raises(ValueError, match="unknown feature spec 'towel'; registered: centroid_pair_distance"):
         F.make_spec("towel")
     with pytest.raises(TypeError, match="allowed overrides: pair"):
         F.make_spec("rolled_towel", pairs=(0, 1))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fogpr_jax import sim
-from fogpr_jax.sim import backends
+from fogpr_jax.sim import backends, registry
 
 B = 2
 
@@ -52,7 +52,8 @@ def test_every_scene_resets_and_steps_200_random_actions_without_nan(rollouts, n
     # The object moved (the grippers carried it) and stayed near the workspace.
     assert float(jnp.max(jnp.abs(pts[-1] - pts[0]))) > 1e-3
     assert float(jnp.max(jnp.abs(pts))) < 2.0
-    assert env.feature in ("rolled_towel", "plastic_sheet", "peg_in_hole", "towel_folding")
+    assert env.feature == registry.SCENES[name].feature
+    assert env.success_tol == registry.SCENES[name].tol
     assert all(0 <= i < env.n_points for i in env.feedback_idx)
     for v in env.feature_kwargs.values():
         assert all(0 <= i < env.n_feedback for i in np.atleast_1d(v))

@@ -1,0 +1,62 @@
+"""The scene table (fogpr_jax/sim/registry.py): one source of the names, feature specs and
+tolerances that the config, the experiments and the reports read."""
+
+import subprocess
+import sys
+
+import pytest
+
+from fogpr_jax import config as C
+from fogpr_jax import sim
+from fogpr_jax.sim import registry, synthetic
+
+
+def test_the_config_tasks_are_the_registered_scenes():
+    assert list(C.TASKS) == list(registry.registered()) == list(sim.registered())
+    assert set(registry.mujoco_scenes()) == set(sim.SCENE_NAMES)
+    assert set(registry.registered()) - set(registry.mujoco_scenes()) == {"synthetic"}
+
+
+def test_the_mujoco_scene_configs_take_feature_and_tolerance_from_the_table():
+    for name in sim.SCENE_NAMES:
+        cfg = sim.default_config(name)
+        assert (cfg.feature, cfg.success_tol) == (registry.SCENES[name].feature,
+                                                  registry.SCENES[name].tol), name
+    assert registry.SCENES["towel_folding"].tol == 6.5e-2
+    assert registry.SCENES["peg_in_hole_stretchable"].feature == "two_points"
+
+
+def test_the_synthetic_scene_carries_its_table_entry():
+    env = synthetic.make_synthetic()
+    assert (env.feature, env.success_tol) == (registry.SCENES["synthetic"].feature,
+                                              registry.SCENES["synthetic"].tol)
+    assert synthetic.make_synthetic(feature="rolled_towel").feature == "centroid_pair_distance"
+    assert registry.factory("synthetic") is synthetic.make_synthetic
+    assert registry.factory("rolled_towel") is None  # a MuJoCo scene: sim.make builds it
+
+
+def test_a_registered_scene_is_a_valid_task_and_loads(monkeypatch):
+    monkeypatch.setitem(registry.SCENES, "rope_b", registry.SCENES["synthetic"])  # undone after
+    sim.register("rope_b", lambda **kw: synthetic.make_synthetic(**kw), feature="two_points",
+                 tol=0.01, error_unit="m")
+    assert C.resolve({"task": "rope_b"}).structural["task"] == "rope_b"
+    assert sim.load("rope_b", n_points=8).n_points == 8
+    assert registry.entry("rope_b").tol == 0.01
+    with pytest.raises(TypeError, match="callable or 'module:function'"):
+        sim.register("rope_c", "not a factory")
+
+
+def test_an_unknown_scene_names_the_registered_ones():
+    with pytest.raises(KeyError, match="registered:.*did you mean 'rolled_towel'"):
+        registry.entry("rolled_towl")
+    with pytest.raises(C.ConfigError, match="did you mean 'rolled_towel'"):
+        C.resolve({"task": "rolled_towl"})
+
+
+@pytest.mark.slow
+def test_the_table_and_the_config_import_without_mujoco_or_jax():
+    code = ("import sys; import fogpr_jax.config, fogpr_jax.sim.registry, fogpr_jax.cli as c; "
+            "c.build_parser(); "
+            "print(sorted(m for m in ('mujoco', 'jax') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
