@@ -36,15 +36,10 @@ class _CLIError(Exception):
 
 
 def default_build_fn() -> Callable:
-    """The real task builder, ``fogpr_jax.experiment.build_fn`` (imported lazily)."""
-    try:
-        from fogpr_jax.experiment import build_fn
-    except ImportError as e:
-        if e.name in ("fogpr_jax.experiment", None) or "fogpr_jax.experiment" in str(e):
-            raise _CLIError("the task builder fogpr_jax.experiment.build_fn is not available in "
-                            "this install (the experiments layer is not written yet); pass a "
-                            "build_fn to fogpr_jax.cli.main or fogpr_jax.sweep.run_sweep") from None
-        raise
+    """The real task builder, ``fogpr_jax.experiment.build_fn`` (imported on first use: it loads
+    JAX and every layer)."""
+    from fogpr_jax.experiment import build_fn
+
     return build_fn
 
 

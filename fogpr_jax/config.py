@@ -217,8 +217,8 @@ register_section(Section("tracker", "tracker", {}, params_class="fogpr_jax.featu
 register_section(Section("env", "env", {
     "overrides": Field(dict, {}, doc="scene overrides (grid size, ...) passed to the scene builder",
                        axis=False),
-    "sensor": Field(str, "noisy", choices="fogpr_jax.sim.env:SENSORS",
-                    doc="what the controller's tracker observes (fogpr_jax.sim.env.SENSORS): exact "
+    "sensor": Field(str, "noisy", choices="fogpr_jax.sim.contract:SENSORS",
+                    doc="what the controller's tracker observes (fogpr_jax.sim.contract.SENSORS): exact "
                         "points; noisy (env.noise_std [m], env.dropout_prob, env.dropout_burst "
                         "[frames]); camera (fogpr_jax.sim.camera: occlusion, depth noise "
                         "sigma_z [m] ~ z^2, pixel quantisation; dropout on top)"),
@@ -416,11 +416,7 @@ def _structural_field(key: str) -> Field | None:
 def _params_class_fields(section: Section) -> tuple[str, ...] | None:
     if not section.params_class:
         return None
-    try:
-        cls = _import(section.params_class)
-    except (ImportError, AttributeError):
-        return None  # the layer is not written yet: checked against the task's params instead
-    return tuple(getattr(cls, "_fields", ()))
+    return tuple(getattr(_import(section.params_class), "_fields", ()))
 
 
 def known_keys(params_fields: Mapping[str, Sequence[str]] | None = None) -> list[str]:
@@ -448,10 +444,7 @@ def _import(ref: str):
 def _choices(f: Field) -> tuple | None:
     if f.choices is None or not isinstance(f.choices, str):
         return f.choices
-    try:
-        return tuple(_import(f.choices))
-    except (ImportError, AttributeError):
-        return None  # that layer is not installed/written: its own constructor checks the value
+    return tuple(_import(f.choices))
 
 
 def _check_structural(key: str, f: Field, v: Any) -> Any:

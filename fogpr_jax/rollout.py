@@ -32,6 +32,7 @@ from fogpr_jax import features as features_lib
 from fogpr_jax.control.servo import COUNTERS, ControlParams, ServoParams, servo
 from fogpr_jax.features.tracker import TrackerParams, tracker_init, tracker_step
 from fogpr_jax.sim import sensing
+from fogpr_jax.sim.contract import Scene
 
 __all__ = ["RolloutParams", "Metrics", "Trace", "Rollout", "make_rollout", "batched"]
 
@@ -127,7 +128,7 @@ class Rollout(NamedTuple):
 
 
 def make_rollout(
-    env,
+    env: Scene,
     model,
     *,
     n_steps: int,
@@ -141,8 +142,9 @@ def make_rollout(
     """Build the rollout of ``model``'s controller on ``env``.
 
     Args:
-      env: a scene (``fogpr_jax.sim.load(...)``): ``reset``, ``step``, ``observe``,
-        ``true_feedback``, ``default_params``, ``feature``/``feature_kwargs``, ``n_grippers``, ``max_step``.
+      env: a scene (``fogpr_jax.sim.load(...)``; the contract is
+        :class:`fogpr_jax.sim.contract.Scene`, plus ``feature_unit`` and ``goal_actions`` where
+        the scene has them).
       model: a ``fogpr_jax.gp.Model`` with ``dim_x`` = the scene's feature size and
         ``dim_y = 3 * env.n_grippers``.
       n_steps: control steps per episode (static).

@@ -126,11 +126,10 @@ def test_report_writes_markdown_and_figures(cfg_file, tmp_path, capsys):
     assert "run a sweep" in capsys.readouterr().err
 
 
-def test_missing_task_builder_gets_a_clear_error(cfg_file, tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "fogpr_jax.experiment", None)  # import fails
-    rc = cli.main(["run", str(cfg_file), "--out", str(tmp_path / "r")])
-    assert rc == 2 and "fogpr_jax.experiment" in capsys.readouterr().err
-    assert not (tmp_path / "r").exists()
+def test_the_default_task_builder_is_the_experiment_layers():
+    from fogpr_jax import experiment
+
+    assert cli.default_build_fn() is experiment.build_fn
 
 
 @pytest.mark.slow

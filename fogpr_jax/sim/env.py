@@ -1,4 +1,5 @@
-"""Functional, batched deformable-object environment (the contract the rollout engine uses).
+"""Functional, batched deformable-object environment (the MuJoCo scenes of the scene contract,
+:class:`fogpr_jax.sim.contract.Scene`).
 
 .. code-block:: python
 
@@ -22,9 +23,8 @@ success tolerance on the feature error), ``control_dt``, ``max_step``. Numbers a
 :class:`EnvParams`.
 
 Gripper model: with ``robot=False`` the grippers are free mocap bodies and ``dp`` is clipped to
-``max_step`` per gripper. With ``robot=True`` (when :mod:`fogpr_jax.sim.ik` is available) ``dp``
-goes through the YuMi's differential IK (``ik.step``) and the *reached* TCP positions become the
-grippers' mocap targets, so the robot decides reachability and joint limits; ``state.q`` holds
+``max_step`` per gripper. With ``robot=True`` ``dp`` goes through the YuMi's differential IK
+(``ik.step``) and the *reached* TCP positions become the grippers' mocap targets, so the robot decides reachability and joint limits; ``state.q`` holds
 the 14 joint angles (length 0 without the robot).
 
 Precision: the physics vector has JAX's default float dtype at ``load`` time (float64 with
@@ -47,7 +47,7 @@ coordinate and dropout ``dropout_prob``/``dropout_burst``), ``"camera"`` (the sc
 camera, :mod:`fogpr_jax.sim.camera`: points hidden by a fold, a gripper or the robot are lost,
 depth noise grows with z², pixel coordinates are quantised; the dropout chain still applies on
 top for tracking failures the geometry does not explain; ``noise_std`` is not used). All three
-give the same :class:`Obs`, which the tracker consumes alike.
+give the same :class:`~fogpr_jax.sim.contract.Obs`, which the tracker consumes alike.
 
 Failure: a world whose physics becomes non-finite (or whose speed exceeds ``max_speed``) is
 flagged ``failed`` and frozen at its last good state; other worlds are unaffected.
@@ -71,14 +71,13 @@ import numpy as np
 
 from fogpr_jax.sim import backends, registry, scenes
 from fogpr_jax.sim import camera as camera_lib
+from fogpr_jax.sim.contract import SENSORS, Obs
 
 __all__ = ["BACKENDS", "SENSORS", "EnvParams", "EnvState", "Obs", "Env", "make", "load", "register", "registered",
            "sample_params"]
 
 # Physics backends of the flex scenes (MJX's JAX backend has no flex: MuJoCo C or MJX-Warp).
 BACKENDS = ("c", "warp")
-# What env.observe reports (see the module docstring); "noisy" is the default.
-SENSORS = ("exact", "noisy", "camera")
 
 
 class EnvParams(NamedTuple):
@@ -125,18 +124,10 @@ class EnvState(NamedTuple):
     failed: jax.Array
 
 
-class Obs(NamedTuple):
-    """Observation: points (n_points, 3), mask (n_points,), feedback (n_feedback, 3), feedback_mask."""
-
-    points: jax.Array
-    mask: jax.Array
-    feedback: jax.Array
-    feedback_mask: jax.Array
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class Env:
-    """A scene + backend. Hash/eq by identity, so it can be closed over or passed as static."""
+    """A scene + backend (a :class:`fogpr_jax.sim.contract.Scene`). Hash/eq by identity, so it
+    can be closed over or passed as static."""
 
     name: str
     backend: str
@@ -458,7 +449,7 @@ def make(config: scenes.SceneConfig, backend: str = "c", robot: bool = False,
     Args:
       config: the scene config.
       backend: ``"c"`` (MuJoCo C through ``mujoco.rollout``) or ``"warp"`` (MJX ``impl='warp'``).
-      robot: drive the grippers through the YuMi's IK (needs ``fogpr_jax.sim.ik``).
+      robot: drive the grippers through the YuMi's IK (:mod:`fogpr_jax.sim.ik`).
       nthread: C rollout threads (default all cores).
       max_speed: |qvel| above which a world counts as failed [m/s].
       max_worlds: Warp only: the largest vmapped batch (contacts are preallocated for it).

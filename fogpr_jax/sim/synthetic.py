@@ -18,9 +18,10 @@ so the rolled-towel features (centroid, end-to-end distance) are a smooth nonlin
 rolled towel's feature (``centroid_pair_distance``, 4-D from 6-D)
 is redundant: gripper motions that rotate the chord about its midpoint leave it unchanged, and an
 interpolating GP learns those null-space motions as a non-zero command at the goal (a drift that
-the linear baseline, a least-squares fit, averages away). It follows the same contract as the MuJoCo scenes (``reset``/``step``/
-``observe``), so the rollout engine treats it as any other scene, with the same sensors
-(``sensor="exact" | "noisy" | "camera"``, :data:`fogpr_jax.sim.env.SENSORS`). The rope is a
+the linear baseline, a least-squares fit, averages away). It follows the same contract as the
+MuJoCo scenes (:class:`fogpr_jax.sim.contract.Scene`), so the rollout engine treats it as any
+other scene, with the same sensors (``sensor="exact" | "noisy" | "camera"``,
+:data:`fogpr_jax.sim.contract.SENSORS`). The rope is a
 curve without a surface, so through the camera it hides no point of its own: points are lost
 behind the grippers' boxes or out of view, and get the camera's depth noise and pixel
 quantisation.
@@ -36,7 +37,7 @@ import numpy as np
 
 from fogpr_jax.sim import camera as camera_lib
 from fogpr_jax.sim import registry
-from fogpr_jax.sim.env import SENSORS
+from fogpr_jax.sim.contract import SENSORS, Obs
 
 __all__ = ["FEATURES", "SyntheticParams", "SyntheticState", "Obs", "SyntheticEnv", "make_synthetic", "rope_points"]
 
@@ -71,13 +72,6 @@ class SyntheticState(NamedTuple):
     failed: jax.Array        # bool
 
 
-class Obs(NamedTuple):
-    points: jax.Array         # (n_points, 3)
-    mask: jax.Array           # (n_points,) bool, False = lost
-    feedback: jax.Array       # (n_feedback, 3)
-    feedback_mask: jax.Array  # (n_feedback,) bool
-
-
 def rope_points(grippers: jax.Array, params: SyntheticParams, n_points: int) -> jax.Array:
     """Points of the rope hung between ``grippers`` (2, 3) -> (n_points, 3)."""
     g0, g1 = grippers[0], grippers[1]
@@ -91,7 +85,7 @@ def rope_points(grippers: jax.Array, params: SyntheticParams, n_points: int) -> 
 
 
 class SyntheticEnv(NamedTuple):
-    """The rope scene: static info plus pure functions (the scene contract)."""
+    """The rope scene: static info plus pure functions (a :class:`fogpr_jax.sim.contract.Scene`)."""
 
     name: str
     n_grippers: int
@@ -182,7 +176,7 @@ def make_synthetic(
       max_step: largest gripper displacement per control step (metres).
       feature: "two_points" (positions of two interior feedback points, 6-D, the default) or
         "rolled_towel" (the rolled towel's centroid and end-to-end distance, 4-D, redundant).
-      sensor: what ``observe`` reports by default (:data:`fogpr_jax.sim.env.SENSORS`).
+      sensor: what ``observe`` reports by default (:data:`fogpr_jax.sim.contract.SENSORS`).
       camera: :class:`fogpr_jax.sim.camera.CameraConfig` or a mapping of its fields (None: the
         default ``camera.DEFAULT_CAMERAS["synthetic"]``).
     """

@@ -299,7 +299,8 @@ def test_unknown_scene_and_override_raise_clear_errors():
 def test_feature_kwargs_build_the_features_layers_specs(rollouts):
     """Cross-layer check (tests only; sim never imports features): the env's feature name and
     kwargs make a valid spec whose features of the observed feedback points are finite."""
-    features = pytest.importorskip("fogpr_jax.features")
+    from fogpr_jax import features
+
     for name, (env, s0, s, pts) in rollouts.items():
         spec = features.make_spec(env.feature, **env.feature_kwargs)
         obs = env.observe(jax.tree.map(lambda x: x[0], s), env.default_params(), jax.random.key(0))

@@ -7,10 +7,9 @@ import numpy as np
 import pytest
 
 from fogpr_jax import sim
+from fogpr_jax.sim import yumi
 
-ik = pytest.importorskip("fogpr_jax.sim.ik")
 pytestmark = pytest.mark.slow  # the robot's IK compiles for minutes
-from fogpr_jax.sim import yumi  # noqa: E402
 
 
 @pytest.fixture(scope="module")
