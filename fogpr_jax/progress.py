@@ -1,7 +1,9 @@
-"""A dependency-free text progress bar with rate and ETA.
+"""The sweep's progress bar: ``tqdm.auto`` (a text line on a terminal or log, a widget in a
+notebook) with rate and ETA.
 
 The ETA counts only work done in this run: items found already finished (a resumed sweep)
-are shown but excluded from the rate, so a resume does not promise an absurdly short wait.
+are shown but excluded from the rate (tqdm's ``initial``; no smoothing), so a resume does not
+promise an absurdly short wait.
 
     ETA = (total - done) * elapsed / (done - initial)
 """
@@ -10,17 +12,16 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Callable, TextIO
+from collections.abc import Callable
+from typing import TextIO
 
-__all__ = ["Progress", "format_duration"]
+from tqdm import asyncio as _tqdm_text
+from tqdm.auto import tqdm
 
+__all__ = ["Progress"]
 
-def format_duration(seconds: float) -> str:
-    """``3725.2 -> '1:02:05'``; ``None``/inf -> ``'?'``."""
-    if seconds is None or seconds != seconds or seconds == float("inf"):
-        return "?"
-    s = int(round(seconds))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+# tqdm.auto picks its notebook class inside a Jupyter kernel, else the text one.
+_WIDGET = tqdm is not _tqdm_text.tqdm
 
 
 class Progress:
@@ -30,21 +31,25 @@ class Progress:
       total: number of items.
       initial: items already done (resumed), excluded from the rate.
       desc: label.
-      stream: where to draw (default stderr); ``None`` disables output.
+      stream: where a text bar draws (default stderr); ``None`` disables the bar. A notebook
+        draws its widget instead.
       clock: time source (injectable for tests).
       min_interval: seconds between redraws (the last update always draws).
-      width: bar width in characters.
     """
 
     def __init__(self, total: int, initial: int = 0, desc: str = "", stream: TextIO | None = sys.stderr,
-                 clock: Callable[[], float] = time.monotonic, min_interval: float = 0.5,
-                 width: int = 24):
+                 clock: Callable[[], float] = time.monotonic, min_interval: float = 0.5):
         self.total, self.initial, self.done = int(total), int(initial), int(initial)
-        self.desc, self.stream, self.clock = desc, stream, clock
-        self.min_interval, self.width = min_interval, width
-        self.start = clock()
-        self._last_draw = -float("inf")
-        self._tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+        self._bar = tqdm(total=self.total, initial=self.initial, desc=desc or None, file=stream,
+                         disable=stream is None, mininterval=min_interval, miniters=1, smoothing=0,
+                         unit="item", dynamic_ncols=True)
+        # The rate and ETA on the injected clock (tqdm reads its own ``_time``).
+        self._bar._time = clock
+        self._bar.start_t = self._bar.last_print_t = clock()
+        self.clock, self.start = clock, self._bar.start_t
+        # A text bar holds the end of its line: a message written to the same stream must start
+        # on a new line (the sweep's "interrupted ..." notes).
+        self._tty = stream is not None and not _WIDGET
 
     def eta(self) -> float | None:
         """Seconds left, from this run's rate; ``None`` before any progress."""
@@ -54,39 +59,22 @@ class Progress:
         return (self.total - self.done) * (self.clock() - self.start) / fresh
 
     def rate(self) -> float | None:
+        """Items per second done in this run; ``None`` before any."""
         dt = self.clock() - self.start
         fresh = self.done - self.initial
         return fresh / dt if dt > 0 and fresh > 0 else None
 
     def format(self) -> str:
-        frac = self.done / self.total if self.total else 1.0
-        fill = int(round(frac * self.width))
-        bar = "#" * fill + "." * (self.width - fill)
-        rate = self.rate()
-        rate_s = f"{rate:.3g}/s" if rate else "?/s"
-        eta = self.eta()
-        prefix = f"{self.desc} " if self.desc else ""
-        return (f"{prefix}[{bar}] {self.done}/{self.total} {100 * frac:3.0f}% {rate_s} "
-                f"elapsed {format_duration(self.clock() - self.start)} "
-                f"ETA {format_duration(eta)}")
+        """The bar as a line of text."""
+        return str(self._bar)
 
     def update(self, n: int = 1) -> None:
-        self.done = min(self.total, self.done + int(n))
-        now = self.clock()
-        if now - self._last_draw >= self.min_interval or self.done >= self.total:
-            self._draw()
-            self._last_draw = now
-
-    def _draw(self, end: str = "") -> None:
-        if self.stream is None:
+        n = min(int(n), self.total - self.done)
+        if n <= 0:
             return
-        line = self.format()
-        if self._tty:
-            self.stream.write("\r" + line + end)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        self.done += n
+        if not self._bar.update(n) and self.done >= self.total:
+            self._bar.refresh()  # the last update always draws, whatever the interval
 
     def close(self) -> None:
-        if self.stream is not None and self._tty:
-            self._draw(end="\n")
+        self._bar.close()
