@@ -12,8 +12,8 @@ from fogpr_jax._runtime import enable_x64, setup
 
 __version__ = "0.1.0"
 
-_SUBMODULES = ("gp", "features", "sim", "control", "rollout", "experiment", "config", "sweep",
-               "results", "report", "cost", "cli")
+_SUBMODULES = ("gp", "features", "sim", "control", "rollout", "experiment", "config", "task",
+               "sweep", "results", "report", "cost", "cli")
 
 __all__ = ["enable_x64", "setup", "__version__", *_SUBMODULES]
 

@@ -1,4 +1,5 @@
-"""From a resolved config to a sweep ``Task``: the scene, the model, the rollout, the metrics.
+"""From a resolved config to a sweep :class:`~fogpr_jax.task.Task`: the scene, the model, the
+rollout, the metrics.
 
 ``fogpr_jax.sweep`` is generic (it knows nothing of GPs or MuJoCo); this module is the one place
 where config names meet the layers: ``task``/``backend``/``env.overrides`` pick the scene
@@ -15,7 +16,7 @@ import jax.numpy as jnp
 
 from fogpr_jax import config as config_lib
 from fogpr_jax import gp, rollout, sim
-from fogpr_jax.sweep import Task
+from fogpr_jax.task import Task
 
 __all__ = ["build_env", "build_model", "build_rollout", "build_fn", "apply_numeric"]
 

@@ -47,6 +47,7 @@ from fogpr_jax import config as _config
 from fogpr_jax import results as _results
 from fogpr_jax.config import SweepSpec
 from fogpr_jax.progress import Progress
+from fogpr_jax.task import Task  # the builder's contract; kept importable as sweep.Task
 
 __all__ = [
     "Task",
@@ -61,20 +62,6 @@ __all__ = [
     "seed_keys",
     "batch_sharding",
 ]
-
-
-class Task(NamedTuple):
-    """What ``build_fn`` returns for one structural combo.
-
-    Attributes:
-      default_params: a pytree of scalars (nested NamedTuples) -- the numeric defaults.
-      run: ``run(params_batch, keys) -> {metric: (B,) or (B, T) array}``, vmapped inside;
-        ``params_batch`` has the structure of ``default_params`` with (B,) leaves, ``keys`` is a
-        (B,) array of typed PRNG keys.
-    """
-
-    default_params: Any
-    run: Callable[[Any, Any], Mapping[str, Any]]
 
 
 class SweepError(RuntimeError):
@@ -176,7 +163,7 @@ def params_batch(spec: SweepSpec, default_params: Any, values: Mapping[str, np.n
         by_path[_config.param_path(k)] = np.asarray(values[k])
 
     def fill(path, leaf):
-        p = ".".join(_config._key_name(q) for q in path)
+        p = _config.dotted_path(path)
         dt = _leaf_dtype(leaf)
         if p in by_path:
             return by_path[p].astype(dt)

@@ -1,4 +1,4 @@
-"""Config loading, overrides and validation (fogpr_jax/config.py)."""
+"""Config loading, overrides and validation (fogpr_jax/config/)."""
 
 import copy
 from pathlib import Path
@@ -218,3 +218,29 @@ def test_embedded_default_config_resolves_to_a_small_sweep():
     spec = C.resolve(C.default_config())
     assert spec.structural["task"] in C.TASKS
     assert 1 < spec.n_numeric * len(spec.combos()) <= 64
+
+
+def test_the_package_re_exports_every_modules_public_names():
+    import importlib
+    import pkgutil
+
+    for m in pkgutil.iter_modules(C.__path__):
+        mod = importlib.import_module(f"fogpr_jax.config.{m.name}")
+        assert mod.__all__, m.name
+        for name in set(mod.__all__) & set(C.__all__):
+            assert getattr(C, name) is getattr(mod, name), (m.name, name)
+    assert all(hasattr(C, n) for n in C.__all__)
+
+
+@pytest.mark.slow
+def test_the_experiment_layer_imports_the_task_contract_not_the_sweep_runner():
+    import subprocess
+    import sys
+
+    code = ("import sys, fogpr_jax.experiment as e, fogpr_jax.task as t; "
+            "assert e.Task is t.Task; print('fogpr_jax.sweep' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    from fogpr_jax import sweep, task
+
+    assert sweep.Task is task.Task  # the old name still works

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fogpr_jax.sweep import Task
+from fogpr_jax.task import Task
 
 
 class ToyGP(NamedTuple):
