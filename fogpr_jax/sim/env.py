@@ -24,8 +24,9 @@ success tolerance on the feature error), ``control_dt``, ``max_step``. Numbers a
 
 Gripper model: with ``robot=False`` the grippers are free mocap bodies and ``dp`` is clipped to
 ``max_step`` per gripper. With ``robot=True`` ``dp`` goes through the YuMi's differential IK
-(``ik.step``) and the *reached* TCP positions become the grippers' mocap targets, so the robot decides reachability and joint limits; ``state.q`` holds
-the 14 joint angles (length 0 without the robot).
+(``ik.step``) and the *reached* TCP positions become the grippers' mocap targets, so the robot
+decides reachability and joint limits; ``state.q`` holds the 14 joint angles (length 0 without
+the robot).
 
 Precision: the physics vector has JAX's default float dtype at ``load`` time (float64 with
 ``jax_enable_x64``, else float32); MJX-Warp computes in float32 and is cast at its boundary.
