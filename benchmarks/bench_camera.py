@@ -25,11 +25,7 @@ noise setting it ignores (``noisy``); the default rows are the same call without
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
-import sys
-import time
 from pathlib import Path
 
 os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
@@ -37,29 +33,28 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import fogpr_jax  # noqa: E402
+import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import bench_physics_success as bps
+import jax
+import jax.numpy as jnp
+import matplotlib
+import numpy as np
+from _harness import ROOT, out_path, timeit, write_json
 
-from fogpr_jax import sim  # noqa: E402
-from fogpr_jax.sim import camera  # noqa: E402
+from fogpr_jax import sim
+from fogpr_jax.sim import camera
 
-ROOT = Path(__file__).resolve().parents[1]
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
 TASKS = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable", "towel_folding")
 
 
 def _time(f, *args, reps: int) -> float:
-    jax.block_until_ready(f(*args))  # compile + warm up
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        jax.block_until_ready(f(*args))
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+    return timeit(f, *args, reps=reps).median  # after one call that compiles and warms up
 
 
 def bench_task(name: str, robot: bool, batches, reps: int) -> list[dict]:
@@ -85,16 +80,16 @@ def bench_task(name: str, robot: bool, batches, reps: int) -> list[dict]:
         t_cam = _time(cam_f, S, P, keys, reps=r)
         t_noisy = _time(noisy_f, S, P, keys, reps=r)
         t_phys = _time(phys_f, S, P, dp, reps=max(2, r // 2))
-        row = dict(task=name, robot=robot, B=B, camera_ms_per_world=1e3 * t_cam / B,
-                   noisy_ms_per_world=1e3 * t_noisy / B, physics_ms_per_world=1e3 * t_phys / B,
-                   camera_over_physics=t_cam / t_phys, substeps=env.config.substeps,
-                   n_points=env.n_points, n_triangles=int(len(env.camera.triangles)),
-                   window=list(env.camera.window),
-                   rigid_classes=[[len(T), list(w), k] for T, w, k in env.camera.rigid_classes],
-                   candidates=int(len(env.camera.triangles) * np.prod(env.camera.window)
+        row = {"task": name, "robot": robot, "B": B, "camera_ms_per_world": 1e3 * t_cam / B,
+               "noisy_ms_per_world": 1e3 * t_noisy / B, "physics_ms_per_world": 1e3 * t_phys / B,
+               "camera_over_physics": t_cam / t_phys, "substeps": env.config.substeps,
+               "n_points": env.n_points, "n_triangles": len(env.camera.triangles),
+               "window": list(env.camera.window),
+               "rigid_classes": [[len(T), list(w), k] for T, w, k in env.camera.rigid_classes],
+               "candidates": int(len(env.camera.triangles) * np.prod(env.camera.window)
                                   + sum(k * np.prod(w) for _, w, k in env.camera.rigid_classes)),
-                   n_clipped=int(np.sum(view.n_clipped)), n_culled=int(np.sum(view.n_culled)),
-                   visible_frac=float(np.mean(np.asarray(view.visible)[:, np.asarray(env.feedback_idx)])))
+               "n_clipped": int(np.sum(view.n_clipped)), "n_culled": int(np.sum(view.n_culled)),
+               "visible_frac": float(np.mean(np.asarray(view.visible)[:, np.asarray(env.feedback_idx)]))}
         print(f"{name:26s} {'on' if robot else 'off':5s} {B:5d} {row['camera_ms_per_world']:9.3f} "
               f"{row['noisy_ms_per_world']:9.4f} {row['physics_ms_per_world']:9.3f} "
               f"{row['camera_over_physics']:7.3f} {row['n_clipped']:5d}", flush=True)
@@ -103,11 +98,6 @@ def bench_task(name: str, robot: bool, batches, reps: int) -> list[dict]:
 
 
 def images(tasks, robot: bool, out_dir: Path) -> list[dict]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = []
     for name in tasks:
@@ -151,14 +141,12 @@ def images(tasks, robot: bool, out_dir: Path) -> list[dict]:
         fig.savefig(path, dpi=80, bbox_inches="tight")
         plt.close(fig)
         print(f"wrote {path} (clipped {clipped}, culled {culled} triangles over the motion)")
-        summary.append(dict(task=name, robot=robot, image=str(path.relative_to(ROOT)), clipped=clipped,
-                            culled=culled))
+        summary.append({"task": name, "robot": robot, "image": str(path.relative_to(ROOT)), "clipped": clipped,
+                        "culled": culled})
     return summary
 
 
 def success(tasks, seeds, steps: int) -> list[dict]:
-    import bench_physics_success as bps  # benchmarks/ is on sys.path (main)
-
     rows = []
     for task in tasks:
         for sensor_set in ([], ["env.sensor=camera"]):
@@ -185,28 +173,19 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     tasks = args.tasks or (["rolled_towel", "towel_folding"] if args.quick else list(TASKS))
-    meta = dict(jax=jax.__version__, python=platform.python_version(), cpus=os.cpu_count(), threads=1,
-                machine=platform.machine(), loadavg=os.getloadavg(), buffer="160 x 120",
-                image="640 x 480", note="per world: one batched call / B, median of repetitions")
-    tag = "_quick" if args.quick else ""
+    meta = {"threads": 1, "buffer": "160 x 120", "image": "640 x 480",
+            "note": "per world: one batched call / B, median of repetitions"}
     if args.images:
         robot = args.robot != "off"
         summary = images(tasks, robot, ROOT / "docs" / "images")
-        out = Path(args.out or ROOT / "benchmarks" / "out" / "camera_images.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(dict(meta=meta, images=summary), indent=1))
+        write_json(args.out or ROOT / "benchmarks" / "out" / "camera_images.json", {"meta": meta, "images": summary})
         return 0
     if args.success:
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        import bench_physics_success as bps
-
         seeds = bps.parse_seeds(args.seeds or "1000-1003")
         steps = args.steps or (60 if args.quick else 300)
         rows = success(tasks, seeds, steps)
-        out = Path(args.out or ROOT / "benchmarks" / ("out" if args.quick else "results") / f"camera_success{tag}.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(dict(meta=dict(meta, seeds=f"{seeds[0]}-{seeds[-1]}", steps=steps), rows=rows),
-                                  indent=1))
+        out = write_json(args.out or out_path("camera_success", args.quick),
+                         {"meta": dict(meta, seeds=f"{seeds[0]}-{seeds[-1]}", steps=steps), "rows": rows})
         print(f"saved {out}")
         return 0
     batches = args.batches or ([1, 64] if args.quick else [1, 64, 256])
@@ -217,9 +196,7 @@ def main(argv=None) -> int:
     for name in tasks:
         for robot in robots:
             rows += bench_task(name, robot, batches, args.reps)
-    out = Path(args.out or ROOT / "benchmarks" / ("out" if args.quick else "results") / f"camera{tag}.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
+    out = write_json(args.out or out_path("camera", args.quick), {"meta": meta, "rows": rows})
     print(f"saved {out}")
     return 0
 

@@ -34,12 +34,9 @@ Prints tables; saves benchmarks/results/controller.json (``--quick``: benchmarks
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
-from pathlib import Path
 
 
 def _args():
@@ -76,37 +73,35 @@ if ARGS is not None:
 
     fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
-import jax  # noqa: E402
+import jax
 
 if ARGS is not None and not ARGS.async_dispatch:
     # A robot loop fetches each command at once: run each call on the calling thread. (Async
     # dispatch hands it to a worker thread: on one pinned CPU that is ~40 µs of switching.)
     jax.config.update("jax_cpu_enable_async_dispatch", False)
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+from _harness import interleaved, out_path, write_json
 
-from fogpr_jax import control, features, gp  # noqa: E402
+from fogpr_jax import control, features, gp
+from fogpr_jax.sim import scenes
 
 P = 6  # two grippers
 
 
 def _timed_rounds(variants: dict, rounds: int):
-    """{name: (wall_us, cpu_us) per call per round} for callables ``f() -> n_calls``, interleaved."""
-    out = {k: ([], []) for k in variants}
-    for _ in range(rounds):
-        for k, f in variants.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            n = f()
-            out[k][0].append((time.perf_counter() - t0) / n * 1e6)
-            out[k][1].append((time.process_time() - c0) / n * 1e6)
-    return out
+    """{name: (wall_us, cpu_us) per call per round} for callables ``f() -> n_calls``, interleaved,
+    after one warm-up call of each."""
+    calls = {k: f() for k, f in variants.items()}
+    res = interleaved(variants, rounds, calls)
+    return {k: ([1e6 * t for t in r.wall], [1e6 * t for t in r.cpu]) for k, r in res.items()}
 
 
 def _summary(res: dict, ref: str) -> dict:
     rows = {}
     for k, (wall, cpu) in res.items():
-        rows[k] = dict(wall_us=float(np.median(wall)), cpu_us=float(np.median(cpu)),
-                       wall_min_us=float(np.min(wall)))
+        rows[k] = {"wall_us": float(np.median(wall)), "cpu_us": float(np.median(cpu)),
+                   "wall_min_us": float(np.min(wall))}
         if ref in res and k != ref:
             rows[k]["ratio_to_" + ref] = float(np.median(np.asarray(wall) / np.asarray(res[ref][0])))
             rows[k]["cpu_ratio_to_" + ref] = float(np.median(np.asarray(cpu) / np.asarray(res[ref][1])))
@@ -178,12 +173,10 @@ def bench_step(kind, d, M, T, rounds, replacement="stable"):
         jax.block_until_ready(scan(s_full, p_arr, X, K))
         return T
 
-    for f in (readme, fast, in_scan):
-        f()
     res = _summary(_timed_rounds({"readme": readme, "fast": fast, "scan": in_scan}, rounds), "scan")
-    return dict(kind=kind, replacement=replacement if kind == "fogpr" else None, d=d, M=M,
-                per_call_us=res["fast"]["wall_us"], in_scan_us=res["scan"]["wall_us"],
-                rate_hz=1e6 / res["fast"]["wall_us"], variants=res)
+    return {"kind": kind, "replacement": replacement if kind == "fogpr" else None, "d": d, "M": M,
+            "per_call_us": res["fast"]["wall_us"], "in_scan_us": res["scan"]["wall_us"],
+            "rate_hz": 1e6 / res["fast"]["wall_us"], "variants": res}
 
 
 # --------------------------------------------------------------------------------------------
@@ -202,8 +195,6 @@ def _spec(task, n):
 
 def _scene_points(task):
     """Feedback points of the task's scene (sim/scenes.py): n_feedback, or every vertex."""
-    from fogpr_jax.sim import scenes
-
     name = "peg_in_hole_stretchable" if task == "peg_in_hole" else task
     cfg = scenes.default_config(name)
     return int(cfg.n_feedback or np.prod(cfg.count))
@@ -273,10 +264,8 @@ def bench_cycle(task, n, T, rounds, M=300):
             if dtype_name == "f32" and use_tracker:
                 extra["pieces"] = _pieces(ctrl, spec, n, params, tp, s_full, frames, masks, x_goal, T)
     variants.update(extra)
-    for f in variants.values():
-        f()
     res = _summary(_timed_rounds(variants, rounds), "cycle_f32_scan")
-    return dict(task=task, n_points=n, dim_x=spec.dim, M=M, variants=res)
+    return {"task": task, "n_points": n, "dim_x": spec.dim, "M": M, "variants": res}
 
 
 def _pieces(ctrl, spec, n, params, tp, s_full, frames, masks, x_goal, T):
@@ -309,7 +298,7 @@ def _print_steps(rows):
     for r in rows:
         v = r["variants"]
         name = r["kind"] + ("" if r["kind"] != "fogpr" or r["replacement"] == "stable" else "-" + r["replacement"])
-        cell = lambda k: f"{v[k]['wall_us']:7.0f} ({v[k]['cpu_us']:4.0f})"  # noqa: E731
+        cell = lambda k: f"{v[k]['wall_us']:7.0f} ({v[k]['cpu_us']:4.0f})"
         print(f"{name:>13} {r['d']:>4} {r['M']:>4} {cell('readme'):>14} {cell('fast'):>14} "
               f"{cell('scan'):>14} {v['fast']['ratio_to_scan']:>10.2f}")
 
@@ -330,7 +319,7 @@ def main():
     q = a.quick
     rounds = a.rounds or (3 if q else 15)
     only = set(filter(None, a.only.split(","))) or {"controller", "cycle"}
-    res = dict(rows=[], cycles=[])
+    res = {"rows": [], "cycles": []}
     if "controller" in only:
         if q:
             cases = [("fogpr", 6, 60, "stable"), ("linear", 6, 1, "stable"), ("standard_gpr", 6, 30, "stable")]
@@ -357,23 +346,15 @@ def main():
         _print_steps(res["rows"])
     if res["cycles"]:
         _print_cycles(res["cycles"])
-    res["meta"] = dict(
-        quick=q, cpu_pinned=CPU, machine=platform.machine(), processor=platform.processor(),
-        cpu_count=os.cpu_count(), python=platform.python_version(), jax=jax.__version__,
-        numpy=np.__version__, xla_flags=os.environ.get("XLA_FLAGS"), mjx_flags=a.mjx_flags,
-        async_dispatch=bool(jax.config.read("jax_cpu_enable_async_dispatch")),
-        loadavg=os.getloadavg(), time=time.strftime("%Y-%m-%d %H:%M:%S"), rounds=rounds,
-        note="rows[].per_call_us: the fast path (control.robot_loop); variants: readme "
-             "(jax.jit(ctrl.step), Python-float params), fast, scan (params as arguments); "
-             "wall_us = median over interleaved rounds of the mean wall time per call, result "
-             "fetched to the host after each call; cpu_us: process CPU time; ratios per round.")
-    if a.out:
-        out = Path(a.out)
-    else:
-        base = Path(__file__).parent / ("out" if q else "results")
-        out = base / ("controller_quick.json" if q else "controller.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=1))
+    res["meta"] = {
+        "quick": q, "cpu_pinned": CPU, "xla_flags": os.environ.get("XLA_FLAGS"), "mjx_flags": a.mjx_flags,
+        "async_dispatch": bool(jax.config.read("jax_cpu_enable_async_dispatch")),
+        "loadavg": os.getloadavg(), "time": time.strftime("%Y-%m-%d %H:%M:%S"), "rounds": rounds,
+        "note": "rows[].per_call_us: the fast path (control.robot_loop); variants: readme "
+                "(jax.jit(ctrl.step), Python-float params), fast, scan (params as arguments); "
+                "wall_us = median over interleaved rounds of the mean wall time per call, result "
+                "fetched to the host after each call; cpu_us: process CPU time; ratios per round."}
+    out = write_json(a.out or out_path("controller", q), res)
     print("saved", out)
 
 

@@ -1,6 +1,7 @@
 """Benchmark feature extraction x = C(p^f) on one CPU thread; prints a table, saves JSON.
 
-    python benchmarks/bench_features.py [--quick] [--out benchmarks/results/features.json]
+    python benchmarks/bench_features.py            # saves benchmarks/results/features.json
+    python benchmarks/bench_features.py --quick    # few reps, benchmarks/out/features_quick.json
 
 Grid: every registered spec (plus towel_folding variants: knn k=10, hard bins) × N ∈ {100, 1000,
 5000} × batch B ∈ {1, 64} (vmapped point sets). Times are per call of a jitted, block_until_ready'd
@@ -16,20 +17,18 @@ os.environ["XLA_FLAGS"] = (
     os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 ).strip()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
+import argparse
 
-import fogpr_jax  # noqa: E402
+import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _harness import out_path, timeit, write_json
 
-from fogpr_jax import features  # noqa: E402
+from fogpr_jax import features
 
 
 def towel_cloud(n, t=0.0, rng=None, dtype=np.float32):
@@ -46,19 +45,14 @@ def specs():
         "plastic_sheet": features.make_spec("plastic_sheet"),
         "peg_in_hole": features.make_spec("peg_in_hole"),
         "towel_folding": features.make_spec("towel_folding"),
-        "towel_folding[knn10]": features.make_spec("towel_folding", neighbourhood=dict(kind="knn", k=10)),
+        "towel_folding[knn10]": features.make_spec("towel_folding", neighbourhood={"kind": "knn", "k": 10}),
         "towel_folding[hard]": features.make_spec("towel_folding", soft=False),
     }
 
 
 def time_call(fn, args, reps):
-    jax.block_until_ready(fn(*args))  # compile
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), float(np.min(ts))
+    t = timeit(fn, *args, reps=reps)  # after one call that compiles
+    return t.median, t.min
 
 
 def smoothness(spec, n=1000, steps=40, dt=2e-3):
@@ -77,8 +71,9 @@ def smoothness(spec, n=1000, steps=40, dt=2e-3):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="few reps (lead reruns without on a quiet machine)")
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "features.json"))
+    ap.add_argument("--quick", action="store_true", help="few reps (a smoke run)")
+    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/features.json; "
+                                                "--quick: benchmarks/out/features_quick.json)")
     args = ap.parse_args()
     reps = 5 if args.quick else 30
     rows = []
@@ -94,8 +89,8 @@ def main():
                 mask[:, ::17] = False  # some lost points
                 r = reps if not (b == 64 and n == 5000) else max(1, reps // 5)
                 t, tmin = time_call(f, (spec, jnp.asarray(pts), jnp.asarray(mask)), r)
-                row = dict(spec=name, dim=spec.dim, N=n, B=b, ms_per_call=1e3 * t, ms_per_set=1e3 * t / b,
-                           min_ms_per_set=1e3 * tmin / b, reps=r)
+                row = {"spec": name, "dim": spec.dim, "N": n, "B": b, "ms_per_call": 1e3 * t, "ms_per_set": 1e3 * t / b,
+                       "min_ms_per_set": 1e3 * tmin / b, "reps": r}
                 rows.append(row)
                 print(f"{name:22s} {n:5d} {b:3d} {row['ms_per_call']:10.3f} {row['ms_per_set']:9.3f}"
                       f" {row['min_ms_per_set']:10.3f}", flush=True)
@@ -106,27 +101,21 @@ def main():
     print("\nsmoothness on a slowly bending towel (N=1000, 39 steps): ‖δx‖ per step")
     for k, v in smooth.items():
         print(f"  {k:4s}  mean {v['mean_dx']:.4f}  max {v['max_dx']:.4f}  max/mean {v['max_over_mean']:.2f}")
-    target = [r for r in rows if r["spec"] == "towel_folding" and r["N"] == 1000 and r["B"] == 1][0]
+    target = next(r for r in rows if r["spec"] == "towel_folding" and r["N"] == 1000 and r["B"] == 1)
     print(f"\ntarget towel_folding N=1000 B=1: median {target['ms_per_set']:.3f} ms, "
           f"min {target['min_ms_per_set']:.3f} ms (goal ≤ 2 ms)")
-    out = dict(
-        rows=rows,
-        smoothness=smooth,
-        target_ms=target["ms_per_set"],
-        target_min_ms=target["min_ms_per_set"],
-        quick=args.quick,
-        dtype="float32 points",
-        threads=1,
-        jax=jax.__version__,
-        machine=platform.platform(),
-        processor=platform.processor(),
-        cpu_count=os.cpu_count(),
-        note="shared machine, noisy" if args.quick else "",
-    )
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as fh:
-        json.dump(out, fh, indent=1)
-    print(f"saved {args.out}")
+    out = {
+        "rows": rows,
+        "smoothness": smooth,
+        "target_ms": target["ms_per_set"],
+        "target_min_ms": target["min_ms_per_set"],
+        "quick": args.quick,
+        "dtype": "float32 points",
+        "threads": 1,
+        "note": "shared machine, noisy" if args.quick else "",
+    }
+    path = write_json(args.out or out_path("features", args.quick), out)
+    print(f"saved {path}")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 
 def _args():
@@ -47,67 +46,36 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_t
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
+import time
 
-import fogpr_jax  # noqa: E402
+import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
-import jax  # noqa: E402
+import jax
 
 if __name__ == "__main__" and not ARGS.async_dispatch:
     jax.config.update("jax_cpu_enable_async_dispatch", False)  # per-call rows: as a robot loop
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import scipy  # noqa: E402
-import scipy.linalg  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+from _harness import interleaved, out_path, timeit, write_json
 
-from fogpr_jax import gp  # noqa: E402
-from fogpr_jax.gp.fast import device_params  # noqa: E402
+from fogpr_jax import gp
+from fogpr_jax.gp.fast import device_params
+from fogpr_jax.gp.synthetic import smooth_stream as stream
 
 P = 6
 
 
-def stream(n, d, p=P, step=0.03, seed=0):
-    """Random-walk δx and a smooth δp: the walk of tests/gp/conftest.py, with the target's
-    weights scaled by 1/sqrt(d/6) so that d = 135 stays as smooth as d = 6."""
-    r = np.random.default_rng(seed)
-    # A slow AR(1) walk (ρ = 0.995, stationary std ≈ 10·step): dense, redundant inputs like the
-    # paper's feature velocities, and bounded, so a long stream stays in a fixed region.
-    xi = step * r.normal(size=(n, d))
-    X = np.empty((n, d))
-    x = np.zeros(d)
-    for t in range(n):
-        x = 0.995 * x + xi[t]
-        X[t] = x
-    B = r.normal(size=(p, d)) / np.sqrt(d / 6)
-    Y = np.sin(X @ B.T)
-    q = min(p, d)
-    Y[:, :q] += 0.5 * X[:, :q]
-    return X, Y
-
-
 def best_of(f, reps):
-    """Median wall time of ``f()`` over ``reps`` runs (f must block)."""
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+    """Median wall time of ``f()`` over ``reps`` runs (f must block; callers warm it up)."""
+    return timeit(f, reps=reps, warmup=0).median
 
 
 def rounds(fs: dict, reps: int, per: dict):
     """Interleaved repeats of ``fs[k]()`` (each does ``per[k]`` steps): {k: [µs per step]}."""
-    out = {k: [] for k in fs}
-    for _ in range(reps):
-        for k, f in fs.items():
-            t0 = time.perf_counter()
-            f()
-            out[k].append((time.perf_counter() - t0) / per[k] * 1e6)
-    return out
+    return {k: [1e6 * t for t in r.wall] for k, r in interleaved(fs, reps, per).items()}
 
 
 def step_fn(model, fused=False):
@@ -173,14 +141,14 @@ def call_fns(model, params, X, Y, n_fill, T):
     def f_fast():
         st = box["fast"]
         for x, y in zip(Xs, Ys):
-            st, (m, v) = fm.update_predict(st, fp, x, y, x)
+            st, (m, _) = fm.update_predict(st, fp, x, y, x)
             np.asarray(m)
         box["fast"] = st
 
     def f_jit():
         st = box["jit"]
         for x, y in zip(Xs, Ys):
-            st, (m, v) = jit_step(st, dp, x, y, x)
+            st, (m, _) = jit_step(st, dp, x, y, x)
             np.asarray(m)
         box["jit"] = st
 
@@ -188,7 +156,7 @@ def call_fns(model, params, X, Y, n_fill, T):
         st = box["two"]
         for x, y in zip(Xs, Ys):
             st = model.update(st, params, x, y)
-            m, v = model.predict(st, params, x)
+            m, _ = model.predict(st, params, x)
             np.asarray(m)
         box["two"] = st
 
@@ -248,7 +216,7 @@ def time_vmap(model, params, X, Y, B, reps):
         jax.block_until_ready(out)
 
     t = best_of(f, reps)
-    del box
+    box.clear()  # the B states: free them before the next B
     return 1e6 * t
 
 
@@ -281,8 +249,8 @@ def drift(replacement, checkpoints, M=300, d=6):
         A = np.exp(-((Xs[:, None] - Xs[None]) ** 2).sum(-1) / (2 * 0.6**2)) + 1e-6 * np.eye(len(Xs))
         k = np.exp(-((Xs - xq) ** 2).sum(-1) / (2 * 0.6**2))
         exact = W @ xq + k @ np.linalg.solve(A, Ys - Xs @ W.T)
-        out[c] = dict(rel_err=float(np.linalg.norm(np.asarray(mean) - exact) / np.linalg.norm(exact)),
-                      n_guard=int(s.n_guard))
+        out[c] = {"rel_err": float(np.linalg.norm(np.asarray(mean) - exact) / np.linalg.norm(exact)),
+                  "n_guard": int(s.n_guard)}
     return out
 
 
@@ -325,7 +293,7 @@ def main():
     Bs = (8, 64) if q else (64, 512, 4096)
     drift_at = (100, 1000) if q else (100, 1000, 10_000, 100_000)
     params = gp.GPParams(capacity=M)
-    res = dict(fogpr={}, standard_gpr={}, numpy_refit={}, vmap={}, drift={})
+    res = {"fogpr": {}, "standard_gpr": {}, "numpy_refit": {}, "vmap": {}, "drift": {}}
 
     print(f"FO-GPR per step (update+predict), M={M}, p={P}, float64, 1 thread, µs (medians)")
     print("scan: update then predict; fused: gp.update_predict (one read of A_inv fewer);")
@@ -340,9 +308,9 @@ def main():
             ts = time_scan(model, params, X, Y, M, T, reps)
             tf = time_scan(model, params, X, Y, M, T, reps, fused=True)
             tc = time_calls(model, params, X, Y, M, min(T, 300), reps)
-            res["fogpr"][f"{rep}_d{d}"] = dict(scan_us=ts, fused_scan_us=tf, call_us=tc["fast"],
-                                                jit_call_us=tc["jit"], two_calls_us=tc["two_calls"],
-                                                d=d, M=M)
+            res["fogpr"][f"{rep}_d{d}"] = {"scan_us": ts, "fused_scan_us": tf, "call_us": tc["fast"],
+                                           "jit_call_us": tc["jit"], "two_calls_us": tc["two_calls"],
+                                           "d": d, "M": M}
             print(f"{'fogpr-' + rep:>14} {d:>4} {ts:7.1f} {tf:10.1f} {tc['fast']:9.1f} {tc['jit']:9.1f} "
                   f"{tc['two_calls']:8.1f}")
 
@@ -362,8 +330,8 @@ def main():
         model = gp.standard_gpr(max_points=N, dim_x=6, dim_y=P)
         ts = time_scan(model, params, X, Y, N, Tn, reps)
         tn = time_numpy(X, Y, N, Tn, reps)
-        res["standard_gpr"][N] = dict(scan_us=ts, steps=Tn)
-        res["numpy_refit"][N] = dict(us=tn, steps=Tn)
+        res["standard_gpr"][N] = {"scan_us": ts, "steps": Tn}
+        res["numpy_refit"][N] = {"us": tn, "steps": Tn}
         print(f"{N:>6} {ts:12.1f} {tn:10.1f}")
 
     print(f"\nvmapped FO-GPR (stable), M={M}, d=6: one jitted call per batch step")
@@ -372,7 +340,7 @@ def main():
     model = gp.fogpr(max_capacity=M, dim_x=6, dim_y=P)
     for B in Bs:
         tb = time_vmap(model, params, X, Y, B, reps)
-        res["vmap"][B] = dict(batch_us=tb, per_model_us=tb / B)
+        res["vmap"][B] = {"batch_us": tb, "per_model_us": tb / B}
         print(f"{B:>6} {tb:16.1f} {tb / B:16.2f}")
 
     print("\nDrift: relative error of the mean vs exact GP after n replacements (M=300, d=6, σ_n=1e-3)")
@@ -381,21 +349,15 @@ def main():
         res["drift"][rep] = drift(rep, drift_at)
         print(f"{rep:>8} " + " ".join(f"{res['drift'][rep][n]['rel_err']:10.1e}" for n in drift_at))
 
-    res["meta"] = dict(
-        quick=q, machine=platform.machine(), processor=platform.processor(), cpu_count=os.cpu_count(),
-        cpu_pinned=CPU, python=platform.python_version(), jax=jax.__version__, numpy=np.__version__,
-        scipy=scipy.__version__, xla_flags=os.environ.get("XLA_FLAGS"), mjx_flags=args.mjx_flags,
-        async_dispatch=bool(jax.config.read("jax_cpu_enable_async_dispatch")),
-        loadavg=os.getloadavg(), time=time.strftime("%Y-%m-%d %H:%M:%S"), reps=reps,
-        note="medians over interleaved repeats; params are scan arguments (not constants); "
-             "fogpr[].call_us is the fast per-call path (gp.fast); speedup_vs_numpy_N300 is the "
-             "fused scan, _per_call the fast call, both in the same rounds as numpy",
-    )
-    default = os.path.join(os.path.dirname(__file__), "out" if q else "results", "gp_quick.json" if q else "gp.json")
-    out = args.out or default
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(res, f, indent=1)
+    res["meta"] = {
+        "quick": q, "cpu_pinned": CPU, "xla_flags": os.environ.get("XLA_FLAGS"), "mjx_flags": args.mjx_flags,
+        "async_dispatch": bool(jax.config.read("jax_cpu_enable_async_dispatch")),
+        "loadavg": os.getloadavg(), "time": time.strftime("%Y-%m-%d %H:%M:%S"), "reps": reps,
+        "note": "medians over interleaved repeats; params are scan arguments (not constants); "
+                "fogpr[].call_us is the fast per-call path (gp.fast); speedup_vs_numpy_N300 is the "
+                "fused scan, _per_call the fast call, both in the same rounds as numpy",
+    }
+    out = write_json(args.out or out_path("gp", q), res)
     print(f"saved {out}")
 
 

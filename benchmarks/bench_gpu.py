@@ -1,4 +1,4 @@
-"""One-GPU benchmarks (issue 7): FO-GPR step vs the copy floor, env-steps/s, closed loop, sweep.
+"""One-GPU benchmarks: FO-GPR step vs the copy floor, env-steps/s, closed loop, sweep.
 
 Usage (the device call runs it; here on CPU it runs too, with ``--quick``):
   python benchmarks/bench_gpu.py --parts gp,env --out DIR          # (a) and (b), C backend
@@ -6,7 +6,8 @@ Usage (the device call runs it; here on CPU it runs too, with ``--quick``):
   python benchmarks/bench_gpu.py --parts warp --out DIR            # (b) on the Warp backend
   python benchmarks/bench_gpu.py --quick                           # tiny sizes (a smoke run)
 
-Each part writes ``gpu_<part>[_quick].json`` under ``--out`` (default benchmarks/results) with
+Each part writes ``gpu_<part>[_quick].json`` under ``--out`` (default benchmarks/results;
+``--quick``: benchmarks/out) with
 the device, versions and every number, and prints a table. Timings: wall clock around blocking
 calls, median of repeats, after a warm-up call (compile time reported separately).
 
@@ -18,78 +19,55 @@ in the same run as (bytes read + bytes written) / time of a jitted ``x * 1.5`` o
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import statistics
+import shutil
 import sys
 import time
+import traceback
+from importlib import metadata
 from pathlib import Path
-
-import subprocess
 
 import fogpr_jax
 
+# The MJX CPU flag where this jaxlib knows it (newer XLA releases abort on it): setup decides.
+fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-def _cpu_flag_ok() -> bool:
-    """Whether this jaxlib still knows ``--xla_cpu_use_fusion_emitters`` (XLA dies on unknown flags).
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from _harness import timeit, write_json
 
-    The flag only matters for MJX on a CPU backend; newer XLA releases dropped it, and a process
-    whose XLA_FLAGS names an unknown flag aborts at backend start. A child process tries it first
-    (a few seconds); FOGPR_MJX_CPU_FLAG=0/1 skips the probe.
-    """
-    forced = os.environ.get("FOGPR_MJX_CPU_FLAG")
-    if forced is not None:
-        return forced != "0"
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
-    r = subprocess.run([sys.executable, "-c", "import jax, jax.numpy as j; j.ones(1).block_until_ready()"],
-                       env=env, capture_output=True, text=True)
-    if r.returncode != 0:
-        print("setup: this XLA rejects --xla_cpu_use_fusion_emitters; running without it", flush=True)
-    return r.returncode == 0
+from fogpr_jax import cli, experiment, gp, rollout, sim
+from fogpr_jax.gp.synthetic import ar1_walk
 
-
-fogpr_jax.setup(x64=True, mjx_cpu_flags=_cpu_flag_ok())
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from fogpr_jax import gp  # noqa: E402
-
-ROOT = Path(__file__).resolve().parent
+ROOT = Path(__file__).resolve().parent  # benchmarks/
 SCENES = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable",
           "towel_folding", "synthetic")
 
 
 def device_info() -> dict:
     d = jax.devices()[0]
-    info = dict(platform=d.platform, device=getattr(d, "device_kind", str(d)), n_devices=jax.device_count(),
-                jax=jax.__version__, python=platform.python_version(), host_cores=os.cpu_count())
+    info = {"platform": d.platform, "device": getattr(d, "device_kind", str(d)), "n_devices": jax.device_count(),
+            "jax": jax.__version__, "python": platform.python_version(), "host_cores": os.cpu_count()}
     try:
-        import mujoco
-
-        info["mujoco"] = mujoco.__version__
-    except ImportError:
+        info["mujoco"] = metadata.version("mujoco")
+    except metadata.PackageNotFoundError:
         pass
     return info
 
 
 def median_time(f, reps: int) -> tuple[float, list[float]]:
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), ts
+    """(median, all) wall seconds of ``f()`` (which blocks), no warm-up call."""
+    t = timeit(f, reps=reps, warmup=0)
+    return t.median, list(t.times)
 
 
 def save(out: Path, name: str, quick: bool, payload: dict) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"gpu_{name}{'_quick' if quick else ''}.json"
-    payload = dict(info=device_info(), quick=quick, argv=sys.argv, **payload)
-    path.write_text(json.dumps(payload, indent=1, default=float))
+    path = write_json(out / f"gpu_{name}{'_quick' if quick else ''}.json",
+                      dict(info=device_info(), quick=quick, argv=sys.argv, **payload))
     print(f"wrote {path}", flush=True)
     return path
 
@@ -101,9 +79,7 @@ def copy_rate(nbytes: int, dtype, reps: int) -> float:
     """Device copy bandwidth, (read + write) bytes / s, of a jitted elementwise op on ``nbytes``."""
     n = max(nbytes // np.dtype(dtype).itemsize, 1)
     x = jax.random.normal(jax.random.PRNGKey(0), (n,), dtype)
-    f = jax.jit(lambda a: a * 1.5)
-    jax.block_until_ready(f(x))
-    t, _ = median_time(lambda: jax.block_until_ready(f(x)), reps)
+    t = timeit(jax.jit(lambda a: a * 1.5), x, reps=reps).median  # after one warm-up call
     del x
     return 2 * n * np.dtype(dtype).itemsize / t
 
@@ -111,11 +87,7 @@ def copy_rate(nbytes: int, dtype, reps: int) -> float:
 def gp_streams(T: int, B: int, d: int, seed: int, dtype):
     """Bounded AR(1) δx walks per world (like benchmarks/bench_gp.py), smooth δp, nearby queries."""
     r = np.random.default_rng(seed)
-    X = np.empty((T, B, d))
-    x = np.zeros((B, d))
-    for t in range(T):
-        x = 0.995 * x + 0.03 * r.normal(size=(B, d))
-        X[t] = x
+    X = ar1_walk(r, T, (B, d))
     Bm = r.normal(size=(d, d))
     Y = np.sin(X @ Bm.T) + 0.5 * X
     Q = X + 0.01 * r.normal(size=X.shape)
@@ -163,7 +135,7 @@ def bench_gp(args) -> dict:
         for B in args.gp_B:
             if time.perf_counter() > args.deadline:
                 print(f"gp {dtype_name} B={B}: skipped (--budget-s reached)", flush=True)
-                rows.append(dict(dtype=dtype_name, B=B, M=M, skipped="budget"))
+                rows.append({"dtype": dtype_name, "B": B, "M": M, "skipped": "budget"})
                 continue
             nbytes = B * M * M * item
             rate = copy_rate(nbytes, dtype, args.reps)
@@ -193,7 +165,7 @@ def bench_gp(args) -> dict:
                     ca = compiled.cost_analysis()
                     ca = ca[0] if isinstance(ca, (list, tuple)) else ca
                     hlo_bytes = float(ca.get("bytes accessed", float("nan")))
-                except Exception:  # cost analysis is best effort
+                except Exception:  # noqa: BLE001  (cost analysis is best effort)
                     hlo_bytes = float("nan")
                 box = [states]
                 last = {}
@@ -208,18 +180,19 @@ def bench_gp(args) -> dict:
                 fogpr_mod._matvec2 = saved
                 per_step = t / args.T
                 outs[variant] = np.asarray(last["ys"])
-                row = dict(dtype=dtype_name, B=B, M=M, variant=variant, step_s=per_step,
-                           steps_ts=[x / args.T for x in ts], floor_s=floor, ratio=per_step / floor,
-                           achieved_GBps=3 * nbytes / per_step / 1e9, copy_GBps=rate / 1e9,
-                           A_bytes=nbytes, hlo_bytes_per_step=hlo_bytes / args.T,
-                           fill_s=fill_s, compile_s=compile_s,
-                           guards=int(np.asarray(box[0].n_guard).sum()),
-                           count_min=int(np.asarray(box[0].count).min()))
+                row = {"dtype": dtype_name, "B": B, "M": M, "variant": variant, "step_s": per_step,
+                       "steps_ts": [x / args.T for x in ts], "floor_s": floor, "ratio": per_step / floor,
+                       "achieved_GBps": 3 * nbytes / per_step / 1e9, "copy_GBps": rate / 1e9,
+                       "A_bytes": nbytes, "hlo_bytes_per_step": hlo_bytes / args.T,
+                       "fill_s": fill_s, "compile_s": compile_s,
+                       "guards": int(np.asarray(box[0].n_guard).sum()),
+                       "count_min": int(np.asarray(box[0].count).min())}
                 rows.append(row)
                 print(f"gp {dtype_name} B={B:5d} {variant:9s} {1e3 * per_step:8.3f} ms/step  floor "
                       f"{1e3 * floor:7.3f} ms  x{row['ratio']:.3f}  copy {rate / 1e9:6.0f} GB/s  "
                       f"guards {row['guards']}", flush=True)
-                del states, box
+                box.clear()  # free the B states before the next variant
+                del states
             # Same inputs, same start: the two variants agree up to rounding.
             a = outs["two_calls"]
             for k_, r_ in zip(MATVECS, rows[-len(MATVECS):]):
@@ -227,7 +200,7 @@ def bench_gp(args) -> dict:
                 r_["vs_two_calls_max_rel"] = rel
                 print(f"gp {dtype_name} B={B:5d} {k_} vs two calls: max rel diff {rel:.2e}", flush=True)
     comps = gp_components(args)
-    return dict(gp=rows, components=comps, M=M, d=d, T=args.T, fill=args.fill, reps=args.reps)
+    return {"gp": rows, "components": comps, "M": M, "d": d, "T": args.T, "fill": args.fill, "reps": args.reps}
 
 
 def gp_components(args) -> list:
@@ -253,7 +226,7 @@ def gp_components(args) -> list:
     for name, (f, passes) in fns.items():
         jax.block_until_ready(f(A, R))
         t, _ = median_time(lambda: jax.block_until_ready(f(A, R)), args.reps)
-        rows.append(dict(op=name, B=B, M=M, s=t, GBps=passes * nbytes / t / 1e9))
+        rows.append({"op": name, "B": B, "M": M, "s": t, "GBps": passes * nbytes / t / 1e9})
     rank = jax.jit(lambda A, L, Rr: A + L[:, 0, :, None] * Rr[:, 0, None, :] + L[:, 1, :, None] * Rr[:, 1, None, :],
                    donate_argnums=0)
     box = [rank(A, L, Rr)]
@@ -264,7 +237,7 @@ def gp_components(args) -> list:
 
     go()
     t, _ = median_time(go, args.reps)
-    rows.append(dict(op="rank2_update_inplace", B=B, M=M, s=t, GBps=2 * nbytes / t / 1e9))
+    rows.append({"op": "rank2_update_inplace", "B": B, "M": M, "s": t, "GBps": 2 * nbytes / t / 1e9})
     for r in rows:
         print(f"gp component {r['op']:22s} B={B} {1e3 * r['s']:8.3f} ms  {r['GBps']:7.0f} GB/s", flush=True)
     return rows
@@ -274,8 +247,6 @@ def gp_components(args) -> list:
 
 
 def bench_env(args, backend: str) -> dict:
-    from fogpr_jax import sim
-
     rows = []
     for name in args.scenes:
         if backend == "warp" and name == "synthetic":
@@ -285,16 +256,16 @@ def bench_env(args, backend: str) -> dict:
             # Warp preallocates contact memory for the largest batch (sim.load's max_worlds).
             env = sim.load(name) if name == "synthetic" else sim.load(
                 name, backend=backend, max_worlds=max(args.env_B))
-        except Exception as e:  # report and go on: one scene must not stop the table
+        except Exception as e:  # noqa: BLE001  (report and go on: one scene must not stop the table)
             print(f"env {name} {backend}: load failed: {type(e).__name__}: {e}", flush=True)
-            rows.append(dict(scene=name, backend=backend, error=f"{type(e).__name__}: {e}"))
+            rows.append({"scene": name, "backend": backend, "error": f"{type(e).__name__}: {e}"})
             continue
         load_s = time.perf_counter() - t0
         p = env.default_params()
         for B in args.env_B:
             if time.perf_counter() > args.deadline:
                 print(f"env {backend} {name} B={B}: skipped (--budget-s reached)", flush=True)
-                rows.append(dict(scene=name, backend=backend, B=B, skipped="budget"))
+                rows.append({"scene": name, "backend": backend, "B": B, "skipped": "budget"})
                 continue
             keys = jax.random.split(jax.random.PRNGKey(1), B)
             states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, p)
@@ -314,27 +285,25 @@ def bench_env(args, backend: str) -> dict:
             t, _ = median_time(go, 1 if B * n >= 4096 else 2)
             sps = B * n / t
             failed = int(np.asarray(box[0].failed).sum()) if hasattr(box[0], "failed") else -1
-            row = dict(scene=name, backend=backend, B=B, steps=n, env_steps_per_s=sps,
-                       step_s=t / n, first_call_s=first_s, compile_s=max(first_s - t / n, 0.0),
-                       load_s=load_s, failed=failed)
+            row = {"scene": name, "backend": backend, "B": B, "steps": n, "env_steps_per_s": sps,
+                   "step_s": t / n, "first_call_s": first_s, "compile_s": max(first_s - t / n, 0.0),
+                   "load_s": load_s, "failed": failed}
             rows.append(row)
             print(f"env {backend} {name:26s} B={B:5d} {sps:10.0f} env-steps/s  step {1e3 * t / n:9.2f} ms  "
                   f"compile~{row['compile_s']:6.1f} s  failed {failed}", flush=True)
-    return dict(env=rows)
+    return {"env": rows}
 
 
 # ----------------------------------------------------------------------------- (c) closed loop
 
 
 def bench_rollout(args) -> dict:
-    from fogpr_jax import experiment, rollout
-
     rows = []
     for task, Bs, steps in (("synthetic", args.ro_B_synth, args.ro_steps_synth),
                             ("rolled_towel", args.ro_B_phys, args.ro_steps_phys)):
-        cfg = dict(task=task, backend="c", steps=steps,
-                   model=dict(kind="fogpr", max_capacity=300, dtype="float64"))
-        env, model, ro = experiment.build_rollout(cfg)
+        cfg = {"task": task, "backend": "c", "steps": steps,
+               "model": {"kind": "fogpr", "max_capacity": 300, "dtype": "float64"}}
+        _, _, ro = experiment.build_rollout(cfg)
         run = rollout.batched(ro, params_axes=None)
         params = ro.default_params()
         params = params._replace(gp=params.gp._replace(capacity=200))
@@ -345,27 +314,23 @@ def bench_rollout(args) -> dict:
             first_s = time.perf_counter() - t0
             t, _ = median_time(lambda: jax.block_until_ready(run(params, keys)), 1)
             m, _ = run(params, keys)
-            row = dict(task=task, backend="c" if task != "synthetic" else "jax", B=B, steps=steps,
-                       closed_loop_steps_per_s=B * steps / t, wall_s=t, first_call_s=first_s,
-                       compile_s=max(first_s - t, 0.0),
-                       success_rate=float(np.mean(np.asarray(m.success))),
-                       median_final_error=float(np.median(np.asarray(m.final_error))),
-                       gp_guard=int(np.asarray(m.gp_guard).sum()), sim_failed=int(np.asarray(m.sim_failed).sum()))
+            row = {"task": task, "backend": "c" if task != "synthetic" else "jax", "B": B, "steps": steps,
+                   "closed_loop_steps_per_s": B * steps / t, "wall_s": t, "first_call_s": first_s,
+                   "compile_s": max(first_s - t, 0.0),
+                   "success_rate": float(np.mean(np.asarray(m.success))),
+                   "median_final_error": float(np.median(np.asarray(m.final_error))),
+                   "gp_guard": int(np.asarray(m.gp_guard).sum()), "sim_failed": int(np.asarray(m.sim_failed).sum())}
             rows.append(row)
             print(f"rollout {task:13s} B={B:5d} T={steps}: {row['closed_loop_steps_per_s']:10.0f} steps/s  "
                   f"wall {t:7.2f} s  compile~{row['compile_s']:5.1f} s  success {row['success_rate']:.2f}",
                   flush=True)
-    return dict(rollout=rows)
+    return {"rollout": rows}
 
 
 # ----------------------------------------------------------------------------- (d) sweep
 
 
 def bench_sweep(args) -> dict:
-    import shutil
-
-    from fogpr_jax import cli
-
     rows = []
     for cfg_path in args.sweep_configs:
         out_dir = Path(args.sweep_dir) / Path(cfg_path).stem
@@ -375,28 +340,24 @@ def bench_sweep(args) -> dict:
         t0 = time.perf_counter()
         rc = cli.main(argv)
         wall = time.perf_counter() - t0
-        row = dict(config=cfg_path, argv=argv, rc=rc, wall_s=wall)
+        row = {"config": cfg_path, "argv": argv, "rc": rc, "wall_s": wall}
         try:
-            import pyarrow.parquet as pq
-
             tab = pq.read_table(out_dir / "chunks") if (out_dir / "chunks").exists() else None
             if tab is None:
                 files = sorted(out_dir.rglob("*.parquet"))
                 tab = pq.read_table(files[0]) if len(files) == 1 else None
                 if len(files) > 1:
-                    import pyarrow as pa
-
                     tab = pa.concat_tables([pq.read_table(f) for f in files])
             if tab is not None:
                 row["rows"] = tab.num_rows
                 if "success" in tab.column_names:
                     row["success_rate"] = float(np.mean(tab.column("success").to_numpy()))
-        except Exception as e:  # the wall time is the number; the table summary is extra
+        except Exception as e:  # noqa: BLE001  (the wall time is the number; the table summary is extra)
             row["read_error"] = f"{type(e).__name__}: {e}"
         rows.append(row)
         print(f"sweep {cfg_path}: rc {rc}, {wall:.1f} s end to end, rows {row.get('rows')}, "
               f"success {row.get('success_rate')}", flush=True)
-    return dict(sweep=rows)
+    return {"sweep": rows}
 
 
 # ----------------------------------------------------------------------------- main
@@ -406,7 +367,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default="gp,env,rollout,sweep", help="comma list: gp,env,warp,rollout,sweep")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (runs on CPU in seconds)")
-    ap.add_argument("--out", default=str(ROOT / "results"))
+    ap.add_argument("--out", default=None, help="folder (default benchmarks/results; --quick: benchmarks/out)")
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--sweep-configs", default=str(ROOT / "device" / "sweep_synthetic.yaml"))
     ap.add_argument("--sweep-dir", default="/tmp/fogpr_gpu_sweeps")
@@ -435,7 +396,7 @@ def main(argv=None) -> int:
     if a.ro_steps_phys_cli:
         a.ro_steps_phys = a.ro_steps_phys_cli
     a.deadline = time.perf_counter() + a.budget_s
-    out = Path(a.out)
+    out = Path(a.out or ROOT / ("out" if a.quick else "results"))
     print("device:", device_info(), flush=True)
     for part in a.parts.split(","):
         t0 = time.perf_counter()
@@ -454,11 +415,9 @@ def main(argv=None) -> int:
                 raise SystemExit(f"--parts: unknown part {part!r}; choose from gp,env,warp,rollout,sweep")
         except SystemExit:
             raise
-        except Exception as e:  # keep going: the device call is precious
-            import traceback
-
+        except Exception as e:  # noqa: BLE001  (keep going: the device call is precious)
             traceback.print_exc()
-            res = dict(error=f"{type(e).__name__}: {e}")
+            res = {"error": f"{type(e).__name__}: {e}"}
         res["part_wall_s"] = time.perf_counter() - t0
         save(out, part if part != "env" else "env_c", a.quick, res)
     return 0

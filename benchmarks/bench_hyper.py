@@ -18,20 +18,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
-import platform
-import time
 
 import bench_gp  # noqa: F401  (sets the one-thread flags and fogpr_jax.setup before JAX starts)
-from bench_gp import best_of, stream, time_scan
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _harness import out_path, write_json
+from bench_gp import best_of, time_scan
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from fogpr_jax import gp  # noqa: E402
-from fogpr_jax.gp import hyper  # noqa: E402
+from fogpr_jax import gp
+from fogpr_jax.gp import hyper
+from fogpr_jax.gp.synthetic import smooth_stream as stream
 
 P = 6
 
@@ -88,7 +86,8 @@ def time_adapt(model, params, X, Y, reps):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps and reps")
-    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/hyper[_quick].json)")
+    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/hyper.json; "
+                                                "--quick: benchmarks/out/hyper_quick.json)")
     args = ap.parse_args()
     q = args.quick
     reps = 3 if q else 7
@@ -99,7 +98,7 @@ def main():
     X, Y = stream(M + T + 10, d)
     Y = Y + 0.02 * np.random.default_rng(2).normal(size=Y.shape)  # something to learn
     base = gp.GPParams(capacity=M)
-    res = dict(step={}, adapt_ms={}, vmap={})
+    res = {"step": {}, "adapt_ms": {}, "vmap": {}}
 
     print(f"FO-GPR per control step with online hyperparameters, M={M}, d={d}, p={P}, float64, "
           f"1 thread, hyper_steps={base.hyper_steps}")
@@ -112,8 +111,8 @@ def main():
             model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=P)
             ts = time_scan(model, params, X, Y, M, Tk, reps)
             tf = time_scan(model, params, X, Y, M, Tk, reps, fused=True)
-        res["step"][name] = dict(scan_us=ts, fused_scan_us=tf, K=K, T=Tk,
-                                 adaptations_per_step=(1 / K if K else 0))
+        res["step"][name] = {"scan_us": ts, "fused_scan_us": tf, "K": K, "T": Tk,
+                             "adaptations_per_step": (1 / K if K else 0)}
         rel = ts / res["step"]["fixed"]["scan_us"]
         print(f"{name:>22} {ts:10.1f} {tf:10.1f} {rel:8.2f}x {Tk // K if K else 0:>12}")
 
@@ -132,20 +131,12 @@ def main():
         with trigger(trig):
             model = gp.fogpr(max_capacity=M, dim_x=d, dim_y=P)
             t = time_vmap_scan(model, base._replace(hyper_every=K), X, Y, B, Tv, max(2, reps // 2))
-        res["vmap"][name] = dict(batch_step_us=t, per_model_us=t / B, B=B, K=K, T=Tv)
+        res["vmap"][name] = {"batch_step_us": t, "per_model_us": t / B, "B": B, "K": K, "T": Tv}
         print(f"{name:>22} {t:16.1f} {t / B:16.1f}")
 
-    res["meta"] = dict(
-        quick=q, M=M, d=d, p=P, hyper_steps=base.hyper_steps, machine=platform.machine(),
-        processor=platform.processor(), cpu_count=os.cpu_count(), python=platform.python_version(),
-        jax=jax.__version__, numpy=np.__version__, xla_flags=os.environ.get("XLA_FLAGS"),
-        openblas_threads=os.environ.get("OPENBLAS_NUM_THREADS"), loadavg=os.getloadavg(),
-        time=time.strftime("%Y-%m-%d %H:%M:%S"),
-    )
-    out = args.out or os.path.join(os.path.dirname(__file__), "results",
-                                   "hyper_quick.json" if q else "hyper.json")
-    with open(out, "w") as f:
-        json.dump(res, f, indent=1)
+    res["meta"] = {"quick": q, "M": M, "d": d, "p": P, "hyper_steps": base.hyper_steps,
+                   "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+    out = write_json(args.out or out_path("hyper", q), res)
     print(f"saved {out}")
 
 

@@ -21,26 +21,22 @@ tuning. Rows are appended to the JSON as they finish (an interrupted run keeps t
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
-from pathlib import Path
 
 import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _harness import ROOT, write_json
 
-from fogpr_jax import config as config_lib  # noqa: E402
-from fogpr_jax import experiment  # noqa: E402
+from fogpr_jax import config as config_lib
+from fogpr_jax import experiment
 
-ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable", "towel_folding")
-CONDITIONS = {"clean": dict(noise_std=0.0, dropout_prob=0.0), "noisy": dict(noise_std=1e-3, dropout_prob=0.1)}
+CONDITIONS = {"clean": {"noise_std": 0.0, "dropout_prob": 0.0}, "noisy": {"noise_std": 1e-3, "dropout_prob": 0.1}}
 METHODS = {"fogpr": [], "linear": ["model.kind=linear"], "offline": ["model.kind=offline_gpr"]}
 COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "gp_guard", "gp_skipped",
             "sim_failed")
@@ -89,20 +85,20 @@ def run_case(task: str, method: str, overrides: list[str], seeds: list[int], ste
         sel = np.array([n == cond for n in names])
         ok = m["success"][sel]
         conv = m["steps_to_converge"][sel][ok]
-        rows.append(dict(
-            task=task, method=method, condition=cond, seeds=f"{seeds[0]}-{seeds[-1]}", n=int(sel.sum()),
-            steps=steps, robot=bool(cfg.get("robot", False)), successes=int(ok.sum()),
-            final_error_median=float(np.median(m["final_error"][sel])),
-            initial_error_median=float(np.median(m["initial_error"][sel])),
-            ratio_median=float(np.median(m["final_error"][sel] / np.maximum(m["initial_error"][sel], 1e-12))),
-            steps_to_converge_median=float(np.median(conv)) if conv.size else None,
-            lost_frac=float(np.mean(m["lost_frac"][sel])), stale_frac=float(np.mean(m["stale_frac"][sel])),
-            track_rmse=float(np.mean(m["track_rmse"][sel])),
-            sigma_rbf_median=_finite_median(m.get("gp_sigma_rbf"), sel),
-            sigma_n_median=_finite_median(m.get("gp_sigma_n"), sel),
-            rescues={k: int(np.sum(m[k][sel])) for k in COUNTERS},
-            final_error=m["final_error"][sel].tolist(), wall_s_both_conditions=wall,
-            overrides=list(overrides)))
+        rows.append({
+            "task": task, "method": method, "condition": cond, "seeds": f"{seeds[0]}-{seeds[-1]}",
+            "n": int(sel.sum()), "steps": steps, "robot": bool(cfg.get("robot", False)), "successes": int(ok.sum()),
+            "final_error_median": float(np.median(m["final_error"][sel])),
+            "initial_error_median": float(np.median(m["initial_error"][sel])),
+            "ratio_median": float(np.median(m["final_error"][sel] / np.maximum(m["initial_error"][sel], 1e-12))),
+            "steps_to_converge_median": float(np.median(conv)) if conv.size else None,
+            "lost_frac": float(np.mean(m["lost_frac"][sel])), "stale_frac": float(np.mean(m["stale_frac"][sel])),
+            "track_rmse": float(np.mean(m["track_rmse"][sel])),
+            "sigma_rbf_median": _finite_median(m.get("gp_sigma_rbf"), sel),
+            "sigma_n_median": _finite_median(m.get("gp_sigma_n"), sel),
+            "rescues": {k: int(np.sum(m[k][sel])) for k in COUNTERS},
+            "final_error": m["final_error"][sel].tolist(), "wall_s_both_conditions": wall,
+            "overrides": list(overrides)})
     return rows
 
 
@@ -123,12 +119,12 @@ def main(argv=None) -> int:
     steps = args.steps or (60 if args.quick else 300)
     tasks = args.tasks or (["rolled_towel", "peg_in_hole_stretchable"] if args.quick else list(TASKS))
     tag = "_quick" if args.quick else ""
-    out = Path(args.out or ROOT / "benchmarks" / "out" / f"physics_success{tag}.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    doc = dict(meta=dict(jax=jax.__version__, python=platform.python_version(), cpus=os.cpu_count(),
-                         seeds=f"{seeds[0]}-{seeds[-1]}", steps=steps, overrides=args.overrides,
-                         conditions=CONDITIONS, dropout_burst="from the config (base: 5 frames)",
-                         tuning_seeds="0-99", note="success = error < tol over the last 10 steps"), rows=[])
+    # Full runs too: benchmarks/results/physics_success.json merges several runs (see its meta).
+    out = args.out or ROOT / "benchmarks" / "out" / f"physics_success{tag}.json"
+    meta = {"seeds": f"{seeds[0]}-{seeds[-1]}", "steps": steps, "overrides": args.overrides,
+            "conditions": CONDITIONS, "dropout_burst": "from the config (base: 5 frames)",
+            "tuning_seeds": "0-99", "note": "success = error < tol over the last 10 steps"}
+    doc = {"meta": meta, "rows": []}
     hdr = (f"{'task':26s} {'method':8s} {'cond':6s} {'succ':>6s} {'final/init':>10s} {'conv':>5s} "
            f"{'inval':>6s} {'nonfin':>6s} {'clipq':>6s} {'gated':>6s} {'sat':>6s} {'guard':>5s} {'s/case':>7s}")
     print(hdr, flush=True)
@@ -143,9 +139,7 @@ def main(argv=None) -> int:
                       f"{rc['n_query_clipped']:6d} {rc['n_gated']:6d} {rc['n_saturated']:6d} "
                       f"{rc['gp_guard']:5d} {r['wall_s_both_conditions']:7.1f}", flush=True)
             doc["rows"] += rows
-            tmp = out.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(doc, indent=1))
-            os.replace(tmp, out)
+            out = write_json(out, doc)
     print(f"saved {out}")
     return 0
 

@@ -16,27 +16,20 @@ Numbers from a shared machine are noisy: rerun on a quiet one.
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import json
-import os
-import platform
 
 import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import bench_sim
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _harness import out_path, write_json
 
-from fogpr_jax import features, sim  # noqa: E402
+from fogpr_jax import features, sim
 
-_spec = importlib.util.spec_from_file_location("bench_sim", os.path.join(os.path.dirname(__file__), "bench_sim.py"))
-bench_sim = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench_sim)
-
-BEFORE = dict(drag=0.0, timestep=0.002, substeps=20)
+BEFORE = {"drag": 0.0, "timestep": 0.002, "substeps": 20}
 SETTINGS = {
     "peg_in_hole_stretchable": (1, BEFORE, {}),
     "peg_in_hole_unstretchable": (1, BEFORE, {}),
@@ -51,7 +44,7 @@ def step_response(env, axis: int) -> dict:
     s = env.initial_state()
     step = jax.jit(env.step)
     ones = jnp.ones(env.n_feedback, bool)
-    feat = lambda s: np.asarray(features.compute(spec, env.true_feedback(s), ones)[0])  # noqa: E731
+    feat = lambda s: np.asarray(features.compute(spec, env.true_feedback(s), ones)[0])
     d = np.zeros((env.n_grippers, 3))
     d[:, axis] = 0.005
     xs = [feat(s)]
@@ -60,7 +53,7 @@ def step_response(env, axis: int) -> dict:
         xs.append(feat(s))
     dx = np.diff(np.stack(xs), axis=0)
     steady = np.linalg.norm(dx[4])
-    return dict(follow=float(np.linalg.norm(dx[0]) / steady), residual=float(np.linalg.norm(dx[7]) / steady))
+    return {"follow": float(np.linalg.norm(dx[0]) / steady), "residual": float(np.linalg.norm(dx[7]) / steady)}
 
 
 def main(argv=None) -> int:
@@ -70,7 +63,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     batches = [1] if args.quick else [1, 8]
     T = 5 if args.quick else 10
-    out = args.out or f"benchmarks/results/quasi_static{'_quick' if args.quick else ''}.json"
     rows = []
     print(f"{'scene':26s} {'setting':7s} {'dt ms':>6s} {'sub':>4s} {'follow':>7s} {'resid':>6s} "
           + " ".join(f"{'B=' + str(b) + ' st/s':>11s}" for b in batches))
@@ -84,12 +76,8 @@ def main(argv=None) -> int:
             rows.append(r)
             print(f"{name:26s} {label:7s} {1e3 * r['timestep']:6.0f} {r['substeps']:4d} {r['follow']:7.2f} "
                   f"{r['residual']:6.2f} " + " ".join(f"{r[f'steps_per_s_B{b}']:11.1f}" for b in batches), flush=True)
-    meta = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
-                jax=jax.__version__, mujoco=mujoco.__version__, quick=args.quick,
-                note="shared 2-core machine while other engineers ran; rerun on a quiet machine")
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(dict(meta=meta, rows=rows), f, indent=1)
+    meta = {"quick": args.quick, "note": "shared 2-core machine; rerun on a quiet one"}
+    out = write_json(args.out or out_path("quasi_static", args.quick), {"meta": meta, "rows": rows})
     print(f"saved {out}")
     return 0
 

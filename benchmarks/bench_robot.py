@@ -1,6 +1,6 @@
 """Kinematic vs dynamic YuMi: one IK control step vs MJX/MuJoCo-C physics of the robot.
 
-Prints a table and saves benchmarks/results/robot[_quick].json.
+Prints a table and saves benchmarks/results/robot.json (``--quick``: benchmarks/out/robot_quick.json).
 
 Usage:
   python benchmarks/bench_robot.py            # B in {1, 32, 256}, more repeats
@@ -20,32 +20,26 @@ Not a test: timings depend on the (shared) machine; the JSON records machine and
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
 
 import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from mujoco import mjx, rollout  # noqa: E402
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from _harness import out_path, timeit, write_json
+from mujoco import mjx, rollout
 
-from fogpr_jax.sim import ik, yumi  # noqa: E402
+from fogpr_jax.sim import ik, yumi
 
 
 def best_of(f, reps):
-    """Minimum wall time (s) of ``f()`` over ``reps`` runs (f must block)."""
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
+    """Minimum wall time (s) of ``f()`` over ``reps`` runs (f must block; no warm-up call)."""
+    return timeit(f, reps=reps, warmup=0).min
 
 
 def timed_compile(fn, *args):
@@ -66,7 +60,7 @@ def main():
     mm = mjx.put_model(m)
     robot = ik.make(m)
     params = ik.IKParams()
-    n_sub = int(round(params.dt / m.opt.timestep))
+    n_sub = round(params.dt / m.opt.timestep)
     q0 = yumi.home_qpos()
     rng = np.random.default_rng(0)
     rows = []
@@ -128,14 +122,14 @@ def main():
         jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         t_cik = best_of(c_ik, reps)
 
-        rows.append(dict(
-            B=B, ik_step_ms=t_ik * 1e3, ik_compile_s=ik_compile,
-            mjx_step_ms=t_st * 1e3, mjx_step_compile_s=st_compile,
-            mjx_control_ms=t_ct * 1e3, mjx_control_compile_s=ct_compile,
-            c_step_ms=t_c * 1e3, c_rollout_control_ms=t_roll * 1e3, c_ik_iter_ms=t_cik * 1e3,
-            ik_world_steps_per_s=B / t_ik, mjx_control_world_steps_per_s=B / t_ct,
-            c_rollout_control_world_steps_per_s=B / t_roll,
-        ))
+        rows.append({
+            "B": B, "ik_step_ms": t_ik * 1e3, "ik_compile_s": ik_compile,
+            "mjx_step_ms": t_st * 1e3, "mjx_step_compile_s": st_compile,
+            "mjx_control_ms": t_ct * 1e3, "mjx_control_compile_s": ct_compile,
+            "c_step_ms": t_c * 1e3, "c_rollout_control_ms": t_roll * 1e3, "c_ik_iter_ms": t_cik * 1e3,
+            "ik_world_steps_per_s": B / t_ik, "mjx_control_world_steps_per_s": B / t_ct,
+            "c_rollout_control_world_steps_per_s": B / t_roll,
+        })
 
     hdr = ("B", "ik_step", "mjx_step", "mjx_ctrl(25)", "C mj_step", "C rollout(25)", "C kin+jac",
            "IK/s", "MJX dyn ctrl/s", "C dyn ctrl/s")
@@ -151,19 +145,12 @@ def main():
         f"B={r['B']}: ik {r['ik_compile_s']:.1f}, step {r['mjx_step_compile_s']:.1f}, "
         f"ctrl {r['mjx_control_compile_s']:.1f}" for r in rows))
 
-    out = dict(
-        rows=rows, quick=args.quick, dtype="float64", control_dt=params.dt,
-        physics_timestep=m.opt.timestep, substeps=n_sub, ik_iterations=params.iterations,
-        machine=dict(platform=platform.platform(), processor=platform.processor(),
-                     cpu_count=os.cpu_count(), note="shared machine; rerun on a quiet one"),
-        versions=dict(jax=jax.__version__, mujoco=mujoco.__version__,
-                      numpy=np.__version__, python=platform.python_version()),
-        xla_flags=os.environ.get("XLA_FLAGS", ""),
-    )
-    path = os.path.join(os.path.dirname(__file__), "results",
-                        "robot_quick.json" if args.quick else "robot.json")
-    with open(path, "w") as f:
-        json.dump(out, f, indent=1)
+    out = {
+        "rows": rows, "quick": args.quick, "dtype": "float64", "control_dt": params.dt,
+        "physics_timestep": m.opt.timestep, "substeps": n_sub, "ik_iterations": params.iterations,
+        "note": "shared machine; rerun on a quiet one",
+    }
+    path = write_json(out_path("robot", args.quick), out)
     print("saved", path)
 
 

@@ -15,20 +15,17 @@ numbers are noisy: rerun on a quiet one.
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
 
 import fogpr_jax
 
 fogpr_jax.setup(x64=True, mjx_cpu_flags=True)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import mujoco  # noqa: E402
+import jax
+import jax.numpy as jnp
+from _harness import out_path, timeit, write_json
 
-from fogpr_jax import sim  # noqa: E402
+from fogpr_jax import sim
 
 
 def bench(env, B: int, T: int, reps: int) -> dict:
@@ -41,16 +38,11 @@ def bench(env, B: int, T: int, reps: int) -> dict:
         return jax.lax.scan(lambda s, x: (jax.vmap(env.step)(s, params, x), None), s, a)[0]
 
     t = time.perf_counter()
-    jax.block_until_ready(run(s0, acts))
+    out = jax.block_until_ready(run(s0, acts))
     first = time.perf_counter() - t
-    times = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        out = jax.block_until_ready(run(s0, acts))
-        times.append(time.perf_counter() - t)
-    best = min(times)
-    return dict(B=B, T=T, steps_per_s=B * T / best, median_steps_per_s=B * T / sorted(times)[len(times) // 2],
-                compile_s=max(first - best, 0.0), failed=int(jnp.sum(out.failed)))
+    times = timeit(run, s0, acts, reps=reps, warmup=0)
+    return {"B": B, "T": T, "steps_per_s": B * T / times.min, "median_steps_per_s": B * T / times.median,
+            "compile_s": max(first - times.min, 0.0), "failed": int(jnp.sum(out.failed))}
 
 
 def main(argv=None) -> int:
@@ -63,7 +55,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     scenes = args.scenes or (["rolled_towel", "towel_folding"] if args.quick else list(sim.SCENE_NAMES))
     batches = args.batches or ([1, 32] if args.quick else [1, 32, 256])
-    out = args.out or f"benchmarks/results/sim_cpu{'_quick' if args.quick else ''}.json"
     rows = []
     print(f"{'scene':28s} {'backend':7s} {'B':>5s} {'env-steps/s':>12s} {'compile s':>10s}")
     for name in scenes:
@@ -79,18 +70,8 @@ def main(argv=None) -> int:
                          substeps=env.config.substeps)
                 rows.append(r)
                 print(f"{name:28s} {backend:7s} {B:5d} {r['steps_per_s']:12.1f} {r['compile_s']:10.1f}", flush=True)
-    meta = dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
-                jax=jax.__version__, mujoco=mujoco.__version__, quick=args.quick,
-                note="shared 2-core machine while other engineers ran; rerun on a quiet machine")
-    try:
-        import warp
-
-        meta["warp"] = warp.__version__
-    except ImportError:
-        pass
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(dict(meta=meta, rows=rows), f, indent=1)
+    meta = {"quick": args.quick, "note": "shared 2-core machine; rerun on a quiet one"}
+    out = write_json(args.out or out_path("sim_cpu", args.quick), {"meta": meta, "rows": rows})
     print(f"saved {out}")
     return 0
 

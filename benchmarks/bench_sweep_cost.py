@@ -9,32 +9,28 @@ the synthetic rope (the controller's share without physics).
     python benchmarks/bench_sweep_cost.py            # B = 16, S = 40
     python benchmarks/bench_sweep_cost.py --quick    # B = 4, S = 10, two tasks
 
-Writes ``benchmarks/results/sweep_cost.json``; copy the numbers into ``fogpr_jax/cost.py``
+Writes ``benchmarks/results/sweep_cost.json`` (``--quick``: ``benchmarks/out/sweep_cost_quick.json``);
+copy the numbers into ``fogpr_jax/cost.py``
 (scaled to an idle machine by cores / load average where the machine was shared).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
-from pathlib import Path
+
+import jax
+import numpy as np
+from _harness import ROOT, out_path, write_json
 
 import fogpr_jax
-
-ROOT = Path(__file__).resolve().parents[1]
+from fogpr_jax import config as C
+from fogpr_jax.experiment import build_fn
+from fogpr_jax.sweep import item_table, params_batch, seed_keys
 
 
 def measure(cfg: dict, B: int) -> dict:
-    import jax
-    import numpy as np
-
-    from fogpr_jax import config as C
-    from fogpr_jax.experiment import build_fn
-    from fogpr_jax.sweep import item_table, params_batch, seed_keys
-
     spec = C.resolve(cfg)
     t0 = time.perf_counter()
     task = build_fn(spec.nested(spec.combos()[0]))
@@ -60,11 +56,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", action="append", default=[], metavar="NAME",
                     help="run only the rows whose name contains NAME (repeatable)")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sweep_cost.json"))
+    ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     fogpr_jax.setup()
-    from fogpr_jax import config as C
-
     B, S = (4, 10) if args.quick else (16, 40)
     tasks = ["synthetic", "rolled_towel"] if args.quick else list(C.TASKS)
     rows = []
@@ -89,12 +83,9 @@ def main(argv=None) -> int:
         run(f"synthetic model.kind={kind}",
             C.apply_overrides(C.load_config(ROOT / "configs" / "synthetic.yaml"),
                               [f"model.kind={kind}"]))
-    out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores",
-           "load_average": os.getloadavg()[0], "B": B, "steps": S, "rows": rows,
-           "date": time.strftime("%Y-%m-%d %H:%M")}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=2))
-    print(f"wrote {args.out} (load average {out['load_average']:.1f})")
+    out = {"load_average": os.getloadavg()[0], "B": B, "steps": S, "rows": rows}
+    path = write_json(args.out or out_path("sweep_cost", args.quick), out, indent=2)
+    print(f"wrote {path} (load average {out['load_average']:.1f})")
     return 0
 
 

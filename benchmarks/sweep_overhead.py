@@ -2,7 +2,7 @@
 
 What it measures is the engine's own cost per chunk (batch assembly, device_put, Parquet write,
 progress) -- the floor under any real task. Prints a table and saves JSON to
-benchmarks/results/sweep_overhead.json.
+benchmarks/results/sweep_overhead.json (``--quick``: benchmarks/out/sweep_overhead_quick.json).
 
     python benchmarks/sweep_overhead.py [--quick]
 """
@@ -20,14 +20,13 @@ import fogpr_jax
 
 fogpr_jax.setup()
 
-ROOT = Path(__file__).resolve().parents[1]
+import jax
+from _harness import ROOT, out_path, write_json
+
+from fogpr_jax.sweep import run_sweep
+
 sys.path.insert(0, str(ROOT / "tests"))
-
-import jax  # noqa: E402
-
-from fogpr_jax.results import versions  # noqa: E402
-from fogpr_jax.sweep import run_sweep  # noqa: E402
-from toy_task import ToyBuilder, toy_config  # noqa: E402
+from toy_task import ToyBuilder, toy_config
 
 
 def main() -> None:
@@ -60,11 +59,10 @@ def main() -> None:
     for r in rows:
         print(f"{r['chunk_size']:>6} {r['rollouts']:>8} {r['chunks']:>6} {r['seconds']:>7.2f} "
               f"{r['rollouts_per_s']:>11.0f} {r['ms_per_chunk']:>9.1f}")
-    out = ROOT / "benchmarks" / "results" / "sweep_overhead.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"quick": args.quick, "devices": [str(d) for d in jax.devices()],
-                               "versions": versions(), "note": "warm: compiled program reused; engine overhead + toy compute",
-                               "rows": rows}, indent=2))
+    out = write_json(out_path("sweep_overhead", args.quick),
+                     {"quick": args.quick, "devices": [str(d) for d in jax.devices()],
+                      "note": "warm: compiled program reused; engine overhead + toy compute", "rows": rows},
+                     indent=2)
     print(f"saved {out}")
 
 
