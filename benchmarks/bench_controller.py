@@ -38,6 +38,8 @@ import os
 import sys
 import time
 
+import fogpr_jax  # cheap: JAX loads later, after the CPU pin and the flags below
+
 
 def _args():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -69,8 +71,6 @@ if ARGS is not None:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
     for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_v, "1")
-    import fogpr_jax
-
     fogpr_jax.setup(x64=True, mjx_cpu_flags=ARGS.mjx_flags)
 
 import jax
