@@ -1,5 +1,8 @@
 """Results I/O (fogpr_jax/results.py): atomic writes, loading, trace columns, status."""
 
+import os
+import stat
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -33,6 +36,16 @@ def test_atomic_write_replaces_an_existing_file_whole(tmp_path):
     R.atomic_write_bytes(path, b"old contents")
     R.atomic_write_bytes(path, b"new")
     assert path.read_bytes() == b"new"
+
+
+def test_atomic_write_gives_the_mode_a_plain_open_would(tmp_path):
+    mask = os.umask(0o022)
+    try:
+        path = tmp_path / "x.json"
+        R.atomic_write_bytes(path, b"{}")
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644  # not mkstemp's 0600
+    finally:
+        os.umask(mask)
 
 
 def test_trace_columns_round_trip_as_2d_arrays(tmp_path):
