@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax import lax
 
 __all__ = ["TrackerParams", "TrackerState", "tracker_init", "tracker_step", "steady_state_std"]
 
@@ -163,6 +164,49 @@ def _one(pos, vel, P, age, seen, z, m, p: TrackerParams):
     return pos_n, vel_n, P_n, age_n, seen | m
 
 
+_LOST_CHUNK = 32  # lost points per pass of the neighbour term: (32, N) weights at a time
+
+
+def _follow_neighbours(prev, pos, moved, follow, gain, seen):
+    r"""``pos`` with each ``follow`` point moved by ``gain`` times its neighbours' mean motion.
+
+    .. math::  \hat p_i \mathrel{+}= g\,\frac{\sum_j w_{ij}\,(p_j - p_j^-)}{\sum_j w_{ij}},\quad
+               w_{ij} = \frac{[j\ \text{moved}]}{‖p_i^- - p_j^-‖^2 + 10^{-4} s^2}
+
+    over the previous estimates :math:`p^-` (``prev``), with :math:`s^2` the mean squared
+    distance of the seen points from their centroid. Only the lost points need the sum, and
+    they are few: their rows are computed ``_LOST_CHUNK`` at a time, in as many passes as there
+    are lost points (none on a frame where every point is seen), so a frame costs
+    O(N_lost · N) instead of the O(N²) of all rows (the rows are the same; their sums are
+    matrix products, so they may differ in the last bits from a row-by-row sum).
+    """
+    n = prev.shape[0]
+    chunk = min(_LOST_CHUNK, n)
+    dt = prev.dtype
+    centred = jnp.sum((prev - jnp.mean(prev, 0)) ** 2, -1)
+    scale2 = jnp.mean(jnp.where(seen, centred, 0.0)) + 1e-12
+    # [displacement, 1] of the moved points: one product gives numerator and Σw
+    src = jnp.where(moved[:, None], jnp.concatenate([pos - prev, jnp.ones((n, 1), dt)], 1), 0.0)
+    n_follow = jnp.sum(follow)
+
+    def passes(pos):
+        rows_all = jnp.nonzero(follow, size=n + chunk, fill_value=0)[0]
+
+        def one(t, pos):
+            rows = lax.dynamic_slice(rows_all, (t * chunk,), (chunk,))
+            q = prev[rows]
+            d2 = ((q[:, 0:1] - prev[None, :, 0]) ** 2 + (q[:, 1:2] - prev[None, :, 1]) ** 2
+                  + (q[:, 2:3] - prev[None, :, 2]) ** 2)
+            s = (1.0 / (d2 + 1e-4 * scale2)) @ src
+            nbr = s[:, :3] / jnp.maximum(s[:, 3:], 1e-30)
+            live = t * chunk + jnp.arange(chunk) < n_follow
+            return pos.at[rows].add(jnp.where(live[:, None], gain * nbr, 0.0))
+
+        return lax.fori_loop(0, (n_follow + chunk - 1) // chunk, one, pos)
+
+    return lax.cond(n_follow > 0, passes, lambda pos: pos, pos)
+
+
 def tracker_step(state: TrackerState, params: TrackerParams, points, mask, command=None):
     """Fuse one observation.
 
@@ -188,13 +232,9 @@ def tracker_step(state: TrackerState, params: TrackerParams, points, mask, comma
         state.pos, state.vel, state.P, state.age, state.seen, z, mask, params)
     # Lost points follow their seen neighbours' motion this frame (inverse-square weights).
     moved = mask & state.seen  # measured now and before: their displacement is known
-    disp = jnp.where(moved[:, None], pos - state.pos, 0.0)
-    d2 = jnp.sum((state.pos[:, None, :] - state.pos[None, :, :]) ** 2, axis=-1)
-    scale2 = jnp.mean(jnp.where(state.seen, jnp.sum((state.pos - jnp.mean(state.pos, 0)) ** 2, -1), 0.0)) + 1e-12
-    w = jnp.where(moved[None, :], 1.0 / (d2 + 1e-4 * scale2), 0.0)
-    nbr = (w @ disp) / jnp.maximum(jnp.sum(w, axis=1, keepdims=True), 1e-30)
     follow = state.seen & ~mask & jnp.any(moved)
-    pos = jnp.where(follow[:, None], pos + jnp.asarray(params.neighbour_motion, pos.dtype) * nbr, pos)
+    pos = _follow_neighbours(state.pos, pos, moved, follow, jnp.asarray(params.neighbour_motion, pos.dtype),
+                             state.seen)
     G, Pc = state.G, state.Pc
     if command is not None and state.G.shape[-1] > 0:
         u = jnp.asarray(command, state.pos.dtype).reshape(state.G.shape[-1])

@@ -133,6 +133,57 @@ def test_a_lost_point_follows_its_neighbours_motion_under_noise():
     assert errs["neighbours"] < 6e-3 and errs["neighbours"] < 0.35 * errs["hold"], errs
 
 
+def _neighbour_motion_reference(prev_pos, prev_seen, new_pos, mask, gain):
+    """The lost points' neighbour term written densely in numpy (all N rows, then the lost ones)."""
+    moved = mask & prev_seen
+    disp = np.where(moved[:, None], new_pos - prev_pos, 0.0)
+    d2 = np.sum((prev_pos[:, None, :] - prev_pos[None, :, :]) ** 2, -1)
+    centred = np.sum((prev_pos - prev_pos.mean(0)) ** 2, -1)
+    scale2 = np.mean(np.where(prev_seen, centred, 0.0)) + 1e-12
+    w = np.where(moved[None, :], 1.0 / (d2 + 1e-4 * scale2), 0.0)
+    nbr = (w @ disp) / np.maximum(w.sum(1, keepdims=True), 1e-30)
+    follow = prev_seen & ~mask & moved.any()
+    return np.where(follow[:, None], new_pos + gain * nbr, new_pos)
+
+
+@pytest.mark.parametrize("n_lost", [0, 1, 31, 32, 33, 150])
+def test_lost_points_follow_the_dense_neighbour_formula_for_any_number_lost(n_lost):
+    # The term is computed for the lost rows only, 32 at a time: every count of passes.
+    rng = np.random.default_rng(n_lost)
+    n = 200
+    p0 = rng.uniform(-0.2, 0.2, size=(n, 3))
+    params = TrackerParams(meas_std=1e-3, neighbour_motion=0.7)
+    s = tracker_init(n)
+    for _ in range(3):
+        s, _, _ = tracker_step(s, params, p0 + 1e-3 * rng.normal(size=(n, 3)), jnp.ones(n, bool))
+    z = p0 + 0.01 * p0[:, [1, 2, 0]] + 1e-3 * rng.normal(size=(n, 3))
+    mask = np.ones(n, bool)
+    mask[rng.permutation(n)[:n_lost]] = False
+    step = jax.jit(tracker_step)
+    s1, est, _ = step(s, params, jnp.asarray(np.where(mask[:, None], z, np.nan)), jnp.asarray(mask))
+    # the Kalman part alone (neighbour_motion 0), then the neighbour term in numpy on top
+    _, est0, _ = step(s, params._replace(neighbour_motion=0.0), jnp.asarray(z), jnp.asarray(mask))
+    want = _neighbour_motion_reference(np.asarray(s.pos), np.asarray(s.seen), np.asarray(est0), mask, 0.7)
+    np.testing.assert_allclose(np.asarray(est), want, rtol=0, atol=1e-13)
+    assert bool(jnp.all(jnp.isfinite(s1.pos)))
+
+
+def test_the_neighbour_term_vmaps_over_worlds_with_different_numbers_lost():
+    rng = np.random.default_rng(4)
+    B, n = 3, 80
+    p0 = rng.uniform(-0.2, 0.2, size=(n, 3))
+    s = tracker_init(n)
+    s, _, _ = tracker_step(s, TrackerParams(), p0, jnp.ones(n, bool))
+    z = jnp.asarray(p0 + 0.01 + 1e-3 * rng.normal(size=(B, n, 3)))
+    masks = np.ones((B, n), bool)
+    masks[1, :5] = False
+    masks[2, 10:60] = False  # two passes in this world, none in world 0
+    _, est, _ = jax.vmap(lambda z, m: tracker_step(s, TrackerParams(), z, m))(z, jnp.asarray(masks))
+    for i in range(B):
+        _, e, _ = tracker_step(s, TrackerParams(), z[i], jnp.asarray(masks[i]))
+        np.testing.assert_allclose(est[i], e, rtol=0, atol=1e-14)
+
+
 def test_the_command_aware_model_learns_each_points_gain_and_filters_below_the_noise():
     # Points move by G_i u_t for random commands u_t (a quasi-static object); r = 1 mm noise.
     rng = np.random.default_rng(3)
