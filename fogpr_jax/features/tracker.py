@@ -61,6 +61,12 @@ class TrackerParams(NamedTuple):
         3/8 -> 3/8, tracking error 1.5 mm either way, with the last command or the last two
         as input: the rollout passes two, as the physics' lag spreads a command over two
         frames).
+      lost_command: fraction of a lost point's motion taken from the commands, G_i u with
+        the per-point gains of the command-aware model (learned from the frames the point is
+        seen, whenever the tracker knows the commands), the rest from its neighbours
+        (``neighbour_motion``). Neighbours are a good guide on a large point set; with few
+        points far apart (the peg-in-hole's two hole points) a lost point moves with the
+        gripper above it, not with the other point. Seen points are unaffected.
       gain_lr: NLMS rate of each point's command gain G_i (displacement per unit command).
       step_std: process noise of the command-aware model per frame at rest [m].
       command_std: its extra process noise per metre of command (relative error of G_i u).
@@ -74,6 +80,7 @@ class TrackerParams(NamedTuple):
     lost_velocity: float = 0.0
     neighbour_motion: float = 1.0
     command_model: float = 0.0
+    lost_command: float = 0.0
     gain_lr: float = 0.2
     step_std: float = 2e-4
     command_std: float = 0.1
@@ -240,8 +247,13 @@ def tracker_step(state: TrackerState, params: TrackerParams, points, mask, comma
         u = jnp.asarray(command, state.pos.dtype).reshape(state.G.shape[-1])
         pos_c, Pc_c, G_c = _command_model(state, params, z, mask, u)
         use = jnp.asarray(params.command_model) > 0.5
+        # lost points: pos_c is their command prediction p_i + G_i u
+        w = jnp.asarray(params.lost_command, pos.dtype)
+        lost = state.seen & ~mask
+        pos = jnp.where(lost[:, None], (1 - w) * pos + w * pos_c, pos)
         pos = jnp.where(use, pos_c, pos)
-        Pc, G = jnp.where(use, Pc_c, Pc), jnp.where(use, G_c, G)
+        learn_g = use | (w > 0)
+        Pc, G = jnp.where(use, Pc_c, Pc), jnp.where(learn_g, G_c, G)
     new = TrackerState(pos, vel, P, age.astype(jnp.int32), seen, G, Pc)
     fresh = seen & (age <= jnp.asarray(params.max_age))
     on = jnp.asarray(params.enabled) > 0.5

@@ -215,3 +215,36 @@ def test_the_command_aware_model_learns_each_points_gain_and_filters_below_the_n
     e_cmd = np.linalg.norm(est[319, 0] - truth[319, 0])
     e_cv = np.linalg.norm(cv[319, 0] - truth[319, 0])
     assert e_cmd < 4e-3 and e_cmd < 0.5 * e_cv, (e_cmd, e_cv)
+
+
+def test_a_lost_point_far_from_the_others_moves_with_the_commands():
+    # Two points far apart, each driven by its own gripper (peg-in-hole's hole points): the
+    # neighbour's motion is no guide to a lost point's, the commands are (lost_command = 1).
+    rng = np.random.default_rng(4)
+    T, N, U, r = 300, 2, 6, 1e-3
+    G_true = np.zeros((N, 3, U))
+    G_true[0, :, :3], G_true[1, :, 3:] = np.eye(3), 0.8 * np.eye(3)
+    u = 3e-3 * rng.normal(size=(T, U))
+    truth = np.cumsum(np.einsum("nij,tj->tni", G_true, u), axis=0) + np.array([[-0.1, 0, 0.3], [0.1, 0, 0.3]])
+    z = truth + r * rng.normal(size=truth.shape)
+    masks = np.ones((T, N), bool)
+    masks[250:265, 0] = False  # point 0 lost for 15 frames while the grippers move
+
+    def run(**kw):
+        def f(s, xs):
+            zi, mi, ui = xs
+            s, est, fresh = tracker_step(s, TrackerParams(meas_std=r, max_age=30, **kw), zi, mi, ui)
+            return s, est
+
+        s0 = tracker_init(N, n_command=U)
+        return np.asarray(jax.jit(lambda s: jax.lax.scan(f, s, (jnp.asarray(z), jnp.asarray(masks),
+                                                                 jnp.asarray(u))))(s0)[1])
+
+    nbr, cmd = run(), run(lost_command=1.0)
+    e_nbr = np.linalg.norm(nbr[264, 0] - truth[264, 0])
+    e_cmd = np.linalg.norm(cmd[264, 0] - truth[264, 0])
+    # following the other point: the random walk of 15 unrelated ~5 mm moves (~2 cm);
+    # the commands: the gain error after 250 frames of NLMS
+    assert e_cmd < 5e-3 and e_cmd < 0.3 * e_nbr, (e_cmd, e_nbr)
+    # seen points are estimated exactly as without it (the gains only serve lost points)
+    np.testing.assert_array_equal(cmd[:250], nbr[:250])
