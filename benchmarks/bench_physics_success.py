@@ -38,7 +38,7 @@ from fogpr_jax import experiment
 TASKS = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable", "towel_folding")
 CONDITIONS = {"clean": {"noise_std": 0.0, "dropout_prob": 0.0}, "noisy": {"noise_std": 1e-3, "dropout_prob": 0.1}}
 METHODS = {"fogpr": [], "linear": ["model.kind=linear"], "offline": ["model.kind=offline_gpr"]}
-COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "gp_guard", "gp_skipped",
+COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured", "gp_guard", "gp_skipped",
             "sim_failed")
 
 
@@ -96,6 +96,7 @@ def run_case(task: str, method: str, overrides: list[str], seeds: list[int], ste
             "track_rmse": float(np.mean(m["track_rmse"][sel])),
             "sigma_rbf_median": _finite_median(m.get("gp_sigma_rbf"), sel),
             "sigma_n_median": _finite_median(m.get("gp_sigma_n"), sel),
+            "gain_boost_median": _finite_median(m.get("gain_boost"), sel),
             "rescues": {k: int(np.sum(m[k][sel])) for k in COUNTERS},
             "final_error": m["final_error"][sel].tolist(), "wall_s_both_conditions": wall,
             "overrides": list(overrides)})

@@ -77,12 +77,16 @@ METRICS: dict[str, tuple[str, str]] = {
     "n_query_clipped": ("steps per rollout", "queries shrunk by the trust region"),
     "n_gated": ("steps per rollout", "spans dropped unlearned (too little motion)"),
     "n_saturated": ("steps per rollout", "commands cut to controller.max_speed"),
+    "n_unmeasured": ("pairs per rollout", "spans dropped unlearned: an end frame had fewer than "
+                     "controller.min_seen of its feedback points measured"),
     "gp_sigma_rbf": ("unitless", "the model's σ_RBF at the end (inputs in units of "
                      "controller.dx_scale; nan for models without it)"),
     "gp_sigma_n": ("unitless", "the model's σ_n at the end (outputs in units of "
                    "controller.dp_scale; nan for models without it)"),
     "gp_hyper_clamped": ("count per rollout", "times an adapted σ_RBF/σ_n was clipped to its "
                          "bounds"),
+    "gain_boost": ("unitless", "mean multiplier of the gain eta over the episode (adaptive gain, "
+                   "controller.gain_adapt; 1 when off)"),
 }
 
 def error_unit(task: str) -> str:

@@ -62,14 +62,17 @@ class Metrics(NamedTuple):
       stale_frac: mean fraction of feedback points the tracker could not vouch for (never seen
         or lost for more than ``tracker.max_age`` frames).
       track_rmse: RMS error of the tracked feedback points against the true ones [m].
-      n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated: the controller's rescue
-        counters (``fogpr_jax.control.ServoState``): steps with invalid features (zero command),
-        non-finite commands zeroed, queries shrunk by the trust region, spans dropped unlearned
-        (``max_learn_span`` steps without ``min_learn_step`` of motion), commands cut to
-        ``max_speed``.
+      n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated, n_unmeasured: the
+        controller's rescue counters (``fogpr_jax.control.ServoState``): steps with invalid
+        features (zero command), non-finite commands zeroed, queries shrunk by the trust region,
+        spans dropped unlearned (``max_learn_span`` steps without ``min_learn_step`` of motion),
+        commands cut to ``max_speed``, spans dropped because an end frame had fewer than
+        ``controller.min_seen`` of its feedback points measured.
       gp_sigma_rbf, gp_sigma_n: the model's σ_RBF and σ_n at the end (learned online when
         ``model.hyper_every > 0``; NaN for models without them); gp_hyper_clamped: times an
         adapted value was clipped to its bounds.
+      gain_boost: mean over the control steps of the adaptive gain's multiplier
+        (``controller.gain_adapt``; 1 when off).
     """
 
     success: jax.Array
@@ -88,9 +91,11 @@ class Metrics(NamedTuple):
     n_query_clipped: jax.Array
     n_gated: jax.Array
     n_saturated: jax.Array
+    n_unmeasured: jax.Array
     gp_sigma_rbf: jax.Array
     gp_sigma_n: jax.Array
     gp_hyper_clamped: jax.Array
+    gain_boost: jax.Array
 
 
 class Trace(NamedTuple):
@@ -99,6 +104,7 @@ class Trace(NamedTuple):
     error: jax.Array     # true feature error
     dp: jax.Array        # (dim_y,) command
     var: jax.Array       # predictive variance at the query
+    boost: jax.Array     # the adaptive gain's multiplier (1 when off)
     lost: jax.Array      # (n_feedback,) bool: feedback points lost in that observation
 
 
@@ -115,6 +121,7 @@ class _Carry(NamedTuple):
     lost: jax.Array
     stale: jax.Array
     track_se: jax.Array
+    boost: jax.Array
     last_bad: jax.Array  # last step index at which the error was >= tol (-1: none yet)
 
 
@@ -221,7 +228,8 @@ def make_rollout(
             trk, est, fresh = tracker_step(carry.tracker, params.tracker, obs.feedback, obs.feedback_mask,
                                            carry.last_dp)
             x, valid = feats(est, fresh)
-            ctrl_state, dp = ctrl.step(carry.ctrl, sp, x, x_goal, k_ctrl, valid, dp_demo=dp_demo)
+            ctrl_state, dp = ctrl.step(carry.ctrl, sp, x, x_goal, k_ctrl, valid, dp_demo=dp_demo,
+                                        seen=jnp.mean(obs.feedback_mask.astype(dtype)))
             true_fb = env.true_feedback(carry.env, params.env)
             se = jnp.mean(jnp.where(fresh[:, None], (est - true_fb) ** 2, 0.0))
             env_state = env.step(carry.env, params.env, dp.reshape(env.n_grippers, 3))
@@ -238,9 +246,10 @@ def make_rollout(
                 lost=carry.lost + jnp.mean(lost),
                 stale=carry.stale + jnp.mean(~fresh),
                 track_se=carry.track_se + se,
+                boost=carry.boost + ctrl_state.boost,
                 last_bad=jnp.where(err >= tol, t.astype(jnp.int32), carry.last_bad),
             )
-            return new, Trace(err, dp, ctrl_state.var, lost)
+            return new, Trace(err, dp, ctrl_state.var, ctrl_state.boost, lost)
 
         def strided(carry, t0):
             carry, tr = jax.lax.scan(one_step, carry, t0 + jnp.arange(stride))
@@ -258,6 +267,7 @@ def make_rollout(
             lost=jnp.zeros((), dtype),
             stale=jnp.zeros((), dtype),
             track_se=jnp.zeros((), dtype),
+            boost=jnp.zeros((), dtype),
             last_bad=jnp.asarray(-1, jnp.int32),
         )
         carry, trace = jax.lax.scan(strided, carry, jnp.arange(0, n_steps, stride))
@@ -279,6 +289,7 @@ def make_rollout(
             gp_sigma_rbf=jnp.asarray(getattr(ms, "sigma_rbf", jnp.nan), dtype),
             gp_sigma_n=jnp.asarray(getattr(ms, "sigma_n", jnp.nan), dtype),
             gp_hyper_clamped=jnp.asarray(getattr(ms, "n_hyper_clamped", 0), jnp.int32),
+            gain_boost=carry.boost / n_steps,
         )
         return metrics, trace
 

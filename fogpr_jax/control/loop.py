@@ -109,7 +109,8 @@ def cycle_step(ctrl: Controller, spec, state: CycleState, params: CycleParams, p
         est, fresh = jnp.asarray(points, state.tracker.pos.dtype), jnp.asarray(seen, bool)
     x, valid = _specs.compute(spec, est, fresh)
     key, k = jax.random.split(state.key)
-    servo, dp = ctrl.step(state.servo, params.servo, x, x_goal, k, valid)
+    servo, dp = ctrl.step(state.servo, params.servo, x, x_goal, k, valid,
+                          seen=jnp.mean(jnp.asarray(seen, est.dtype)))
     return CycleState(servo, trk, key), dp
 
 

@@ -57,7 +57,7 @@ import jax.numpy as jnp
 __all__ = ["ControlParams", "ServoParams", "ServoState", "Controller", "servo", "COUNTERS"]
 
 # The rescue counters of ServoState (reported per rollout in fogpr_jax.rollout.Metrics).
-COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated")
+COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured")
 
 
 class ControlParams(NamedTuple):
@@ -84,6 +84,21 @@ class ControlParams(NamedTuple):
       demo_scale: size of the rollout's scripted demonstration, as a fraction of the scene's
         scripted goal motion (``fogpr_jax.rollout``; the controller itself only uses
         ``demo_steps``).
+      gain_adapt: rate β of the progress estimate behind the adaptive gain (0 = off, the
+        paper's fixed gain): the controller compares what each step's command did to the
+        features with what it asked for, ĝ = EMA(Δx·r)/EMA(r·r) over the steps whose command
+        was neither cut nor a warm-up/demonstration move, and queries the model at
+        ``eta * boost``, boost = clip(1/ĝ, 1, max_boost) for ĝ ≥ 1/max_boost, tapering to 1 as
+        clip(max_boost² ĝ, 1, max_boost) below. A model that asks too little of the object (an
+        inverse model fitted to noisy feature changes is attenuated) is compensated; one whose
+        commands do little or the wrong thing (ĝ near or below 0) is not pushed harder; near
+        the goal, sensing noise biases ĝ up and the boost back to 1.
+      max_boost: largest gain multiplier of the adaptive gain.
+      min_seen: smallest fraction of the feedback points measured in a frame (not held or
+        predicted by the tracker) for that frame to end or anchor a learned pair (the caller
+        passes the fraction as ``seen``); 0 = learn from estimates too. A lost point's
+        estimate is good enough to act on but its error (millimetres after a few frames, and
+        a jump when the point is found again) would be learned as the object's response.
     """
 
     eta: float = 0.1
@@ -98,6 +113,9 @@ class ControlParams(NamedTuple):
     max_learn_span: int = 10
     demo_steps: int = 0
     demo_scale: float = 0.5
+    gain_adapt: float = 0.0
+    max_boost: float = 3.0
+    min_seen: float = 0.0
 
 
 class ServoParams(NamedTuple):
@@ -126,6 +144,13 @@ class ServoState(NamedTuple):
       n_gated: spans dropped unlearned: ``max_learn_span`` steps without ``min_learn_step`` of
         motion.
       n_saturated: commands cut to ``max_speed``.
+      n_unmeasured: spans dropped unlearned because an end frame had fewer than ``min_seen``
+        of its points measured.
+      anchor_seen: whether the anchor frame had ``min_seen`` of its points measured.
+      x_last: (dim_x,) features at the last step; req_last: (dim_x,) the feature change the
+        last command asked for (zero when it was not a plain control step: invalid, cut,
+        warm-up or demonstration); prog_num, prog_den: EMAs of Δx·r and r·r (adaptive gain);
+        boost: the gain multiplier used at the last step (1 with ``gain_adapt = 0``).
     """
 
     model: Any
@@ -140,6 +165,13 @@ class ServoState(NamedTuple):
     n_query_clipped: jax.Array
     n_gated: jax.Array
     n_saturated: jax.Array
+    n_unmeasured: jax.Array
+    anchor_seen: jax.Array
+    x_last: jax.Array
+    req_last: jax.Array
+    prog_num: jax.Array
+    prog_den: jax.Array
+    boost: jax.Array
 
 
 class Controller(NamedTuple):
@@ -225,13 +257,19 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             t=jnp.asarray(0, jnp.int32),
             var=jnp.asarray(1.0, dtype),
             **{k: jnp.asarray(0, jnp.int32) for k in COUNTERS},
+            anchor_seen=jnp.asarray(False),
+            x_last=jnp.zeros((dim_x,), dtype),
+            req_last=jnp.zeros((dim_x,), dtype),
+            prog_num=jnp.zeros((), dtype),
+            prog_den=jnp.zeros((), dtype),
+            boost=jnp.ones((), dtype),
         )
 
     def _check(name, a, n):
         if a.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},) (the model's dim_x), got {a.shape}")
 
-    def step(state: ServoState, params: ServoParams, x, x_goal, key, valid=True, dp_demo=None):
+    def step(state: ServoState, params: ServoParams, x, x_goal, key, valid=True, dp_demo=None, seen=1.0):
         """One control step.
 
         Args:
@@ -245,6 +283,9 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             Non-finite features count as invalid.
           dp_demo: optional (3 * n_grippers,) demonstration move, commanded while
             ``t < params.ctrl.demo_steps`` (learned from like any other move).
+          seen: fraction of the feedback points measured this frame (1: all; the rest are
+            the tracker's estimates); a pair is learned only between frames with at least
+            ``params.ctrl.min_seen`` of them (``n_unmeasured``).
 
         Returns:
           ``(state, dp)`` with ``dp`` of shape (3 * n_grippers,).
@@ -261,9 +302,13 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         # teaches noise: the span grows until the signal does, up to max_learn_span steps).
         big = jnp.max(jnp.linalg.norm(state.dp_prev.reshape(n_grippers, 3), axis=-1)) >= cp.min_learn_step
         too_long = state.span >= cp.max_learn_span
-        learn = state.has_prev & valid & big
+        measured = jnp.asarray(seen, dtype) >= cp.min_seen
+        learn = state.has_prev & valid & big & measured & state.anchor_seen
         gated = state.has_prev & valid & ~big & too_long  # span exhausted: dropped, not learned
-        re_anchor = valid & (learn | gated | ~state.has_prev)
+        # An estimated end frame: the span goes on to the next measured frame (a held anchor
+        # is dropped at the first measured one; a span that runs out is dropped too).
+        unmeasured = state.has_prev & valid & big & ~learn & ((measured & ~state.anchor_seen) | too_long)
+        re_anchor = valid & (learn | gated | unmeasured | ~state.has_prev)
         # cond, not where: a single robot loop then skips the O(M^2) update (vmap turns it into
         # a select, which is what a batch needs anyway).
         dx_obs = (x - state.x_prev) / cp.dx_scale
@@ -277,7 +322,23 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
 
         model_state = jax.lax.cond(learn, learn_fn, lambda s: s, state.model)
 
-        q = cp.eta * (x_goal - x) / cp.dx_scale
+        # Adaptive gain: how much of what the last command asked for did the features do?
+        beta = jnp.asarray(cp.gain_adapt, dtype)
+        r = state.req_last
+        rr = jnp.dot(r, r)
+        upd_prog = (beta > 0) & valid & (rr > 0)
+        prog_num = jnp.where(upd_prog, (1 - beta) * state.prog_num + beta * jnp.dot(x - state.x_last, r),
+                             state.prog_num)
+        prog_den = jnp.where(upd_prog, (1 - beta) * state.prog_den + beta * rr, state.prog_den)
+        max_boost = jnp.maximum(jnp.asarray(cp.max_boost, dtype), 1.0)
+        g_hat = prog_num / jnp.maximum(prog_den, jnp.finfo(dtype).tiny)
+        # 1/ĝ up to max_boost at ĝ = 1/max_boost; below that the model's direction is in doubt
+        # (little or negative progress: a wrong model, not a short one) and the boost tapers
+        # back to 1 (max_boost² ĝ), so a wrong model is never pushed harder.
+        inv = jnp.where(g_hat >= 1.0 / max_boost, 1.0 / jnp.maximum(g_hat, 1.0 / max_boost), max_boost**2 * g_hat)
+        boost = jnp.where((beta > 0) & (prog_den > 0), jnp.clip(inv, 1.0, max_boost), 1.0)
+
+        q = cp.eta * boost * (x_goal - x) / cp.dx_scale
         q_norm = jnp.linalg.norm(q)
         # The data radius is an O(M d) pass over the stored inputs that only the trust region
         # uses: skipped while it is off (max_query = 0; the radius is then 0 either way).
@@ -300,6 +361,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         if dp_demo is not None:
             dp_demo = jnp.asarray(dp_demo, dtype).reshape(dim_y)
             dp = jnp.where(state.t < cp.demo_steps, dp_demo, dp)
+        scripted = (state.t < cp.warmup_steps) | (state.t < cp.demo_steps)
         finite = jnp.all(jnp.isfinite(dp))
         dp = jnp.where(valid & finite, dp, jnp.zeros_like(dp))
         dp, saturated = _clip_per_gripper(dp, n_grippers, jnp.asarray(cp.max_speed, dtype))
@@ -318,6 +380,13 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             n_query_clipped=state.n_query_clipped + one(valid & clip_q),
             n_gated=state.n_gated + one(gated),
             n_saturated=state.n_saturated + one(valid & saturated),
+            n_unmeasured=state.n_unmeasured + one(unmeasured),
+            anchor_seen=jnp.where(re_anchor, measured, state.anchor_seen),
+            x_last=jnp.where(valid, x, state.x_last),
+            req_last=jnp.where(valid & finite & ~saturated & ~scripted, q * cp.dx_scale, 0.0),
+            prog_num=prog_num,
+            prog_den=prog_den,
+            boost=boost,
         )
         return new, dp
 

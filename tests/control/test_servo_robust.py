@@ -123,3 +123,32 @@ def test_demonstration_moves_are_commanded_first_and_learned_from(model):
     np.testing.assert_array_equal(outs[1], demo)
     assert not np.allclose(outs[2], demo)  # control (with exploration) took over
     assert int(s.model.count) == 2  # both demonstration moves were learned
+
+
+def _seen_run(ctrl, p, seen_seq):
+    """The fake plant of _plant_run with warm-up moves and a measured fraction per frame."""
+    s, pos = ctrl.init(p), np.zeros(DY)
+    for t, seen in enumerate(seen_seq):
+        s, dp = ctrl.step(s, p, jnp.asarray(pos[:DX]), jnp.zeros(DX), jax.random.PRNGKey(t), True, None, seen)
+        pos = pos + np.asarray(dp)
+    return s
+
+
+def test_pairs_are_learned_only_between_measured_frames(model):
+    ctrl = servo(model, 2, sample=False)
+    # warm-up moves of ~5 mm: every one-step pair passes the 1 mm gate
+    p = _params(min_learn_step=1e-3, warmup_steps=8, warmup_scale=5e-3, max_speed=10.0, min_seen=0.9)
+    all_seen = _seen_run(ctrl, p, [1.0] * 8)
+    assert int(all_seen.model.count) == 7 and int(all_seen.n_unmeasured) == 0
+    # frame 3 estimated: the pair 2->3 waits and becomes 2->4 (one pair fewer, nothing dropped)
+    s = _seen_run(ctrl, p, [1.0, 1.0, 1.0, 0.5, 1.0, 1.0, 1.0, 1.0])
+    assert int(s.model.count) == 6 and int(s.n_unmeasured) == 0
+    X = np.asarray(s.model.X)[np.asarray(s.model.mask)] * 0.005
+    Y = np.asarray(s.model.Y)[np.asarray(s.model.mask)] * 0.01
+    np.testing.assert_allclose(X, Y[:, :DX], atol=1e-14)  # each pair: the change over its whole span
+    # an estimated anchor (frame 0) is dropped at the first measured frame and counted
+    s0 = _seen_run(ctrl, p, [0.5, 1.0, 1.0])
+    assert int(s0.model.count) == 1 and int(s0.n_unmeasured) == 1
+    # min_seen = 0 learns from estimates as before
+    p0 = p._replace(ctrl=p.ctrl._replace(min_seen=0.0))
+    assert int(_seen_run(ctrl, p0, [0.5, 1.0, 0.5, 1.0]).model.count) == 3

@@ -1,0 +1,77 @@
+"""The adaptive gain: an attenuated inverse model is compensated, a good one is left alone."""
+
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fogpr_jax.control import ControlParams, ServoParams, servo
+
+DX = 6  # features: the two grippers' positions, so the plant's Jacobian is J = jac * I
+DXS, DPS = 0.005, 0.01
+
+
+def _scaled_inverse(g: float, jac: float = 2.0):
+    """A frozen model of the plant x += jac * dp that predicts g times the exact inverse."""
+    c = g * DXS / (DPS * jac)  # model units: dp/dp_scale = c * dx/dx_scale
+    return SimpleNamespace(
+        dim_x=DX, dim_y=DX, dtype=jnp.float64,
+        init=lambda p: jnp.zeros(()),
+        update=lambda s, p, dx, dp: s,
+        predict=lambda s, p, q: (c * q, jnp.zeros((), q.dtype)),
+    )
+
+
+def _run(g, steps, noise=0.0, jac=2.0, **ctrl):
+    model = _scaled_inverse(g, jac)
+    c = servo(model, 2, sample=False)
+    p = ServoParams(gp=None, ctrl=ControlParams(eta=0.3, dx_scale=DXS, dp_scale=DPS, max_speed=1.0, **ctrl))
+    goal = jnp.asarray([0.05, 0.0, -0.02, 0.01, 0.03, 0.0])
+
+    def body(carry, key):
+        s, x = carry
+        k_obs, k_step = jax.random.split(key)
+        obs = x + noise * jax.random.normal(k_obs, x.shape)
+        s, dp = c.step(s, p, obs, goal, k_step)
+        x = x + jac * dp
+        return (s, x), (jnp.linalg.norm(x - goal), s.boost)
+
+    (s, x), (err, boost) = jax.lax.scan(body, (c.init(p), jnp.zeros(DX)), jax.random.split(jax.random.key(0), steps))
+    return np.asarray(err), np.asarray(boost), s
+
+
+@pytest.mark.parametrize("g", [0.5, 0.4])
+def test_an_attenuated_model_is_compensated_to_the_exact_gain(g):
+    err_fixed, boost_fixed, _ = _run(g, 40)
+    err, boost, _ = _run(g, 40, gain_adapt=0.2)
+    assert np.all(boost_fixed == 1.0)
+    # the progress ratio of every plain step is g exactly, so the boost settles at 1/g
+    np.testing.assert_allclose(boost[-1], 1.0 / g, rtol=1e-9)
+    # error per step: (1 - eta*g) fixed, (1 - eta) once compensated
+    assert err[-1] < 1e-3 * err_fixed[-1]
+
+
+def test_the_boost_is_capped_and_stays_one_for_an_exact_model():
+    _, boost_exact, _ = _run(1.0, 30, gain_adapt=0.2)
+    np.testing.assert_allclose(boost_exact, 1.0, atol=1e-9)
+    # below 1/max_boost the progress says the model is wrong, not short: the boost tapers
+    for g, expect in ((0.3, 9 * 0.3), (0.2, 9 * 0.2), (0.1, 1.0), (-0.5, 1.0)):
+        _, boost, _ = _run(g, 30, gain_adapt=0.2, max_boost=3.0)
+        assert boost.max() <= 3.0
+        np.testing.assert_allclose(boost[-1], expect, rtol=1e-9)
+
+
+def test_sensing_noise_at_the_goal_does_not_raise_the_gain():
+    # an exact model held at the goal under 1 mm of noise: the progress ratio is biased up
+    # (the noise of x_t appears in both what was asked and what happened), so boost stays 1
+    err, boost, _ = _run(1.0, 200, noise=1e-3, gain_adapt=0.2)
+    assert np.mean(boost[50:]) < 1.05
+    assert np.median(err[50:]) < 3e-3
+
+
+def test_warmup_and_cut_commands_do_not_feed_the_estimate():
+    # warm-up moves are random, not what the model asked: prog_den stays 0 until control starts
+    _, boost, s = _run(0.5, 5, gain_adapt=0.2, warmup_steps=5)
+    assert float(s.prog_den) == 0.0 and np.all(boost == 1.0)
