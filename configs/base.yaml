@@ -51,6 +51,15 @@ controller:
   min_learn_step: 3.0e-3
   demo_steps: 0
   demo_scale: 0.5
+  # Adaptive gain: eta is raised by up to max_boost where a step's command does less than it
+  # asked of the features (an inverse model fitted to noisy feature changes is attenuated);
+  # tapers back to 1 where the commands do little or the wrong thing. Tuning seeds 0-7:
+  # peg-in-hole unstretchable, 1 mm noise 3/8 -> 7/8; rolled towel noisy 8/8.
+  gain_adapt: 0.1
+  max_boost: 3.0
+  # Learn only between frames with this fraction of the points measured (0: from estimates
+  # too). Tried at 0.9: peg-in-hole unstretchable noisy 1/8 (fewer pairs, no better ones).
+  min_seen: 0.0
   # Learn each move's mirror (-dx, -dp) too: removes the null-space drift where features are
   # fewer than gripper coordinates, and the lag offset at the goal (fogpr_jax.control.servo).
   mirror: true
@@ -70,6 +79,10 @@ tracker:
   max_age: 30
   lost_velocity: 0.0
   neighbour_motion: 1.0
+  # A lost point moves as the commands predict (per-point gains learned while it is seen), not
+  # with its neighbours: with two hole points 15 cm apart the neighbour is no guide. Tuning
+  # seeds 0-7, peg-in-hole unstretchable noisy, with the adaptive gain: 3/8 -> 7/8.
+  lost_command: 1.0
   command_model: 0.0
 env:
   noise_std: 0.0
