@@ -24,17 +24,26 @@ Neighbourhood covariance and surface variation (Pauly et al. 2002):
 
 and the normal is the eigenvector of λ0, flipped so that ``n · (viewpoint − p) ≥ 0``.
 
-Memory: per-point neighbourhoods of all N points need the N×N distances. They are computed in row
-blocks of ``max(1, block // N)`` queries (``lax.map`` with ``batch_size``), so memory is
-O(block) per point set instead of O(N²) (N = 5000: 5000² float64 = 200 MB unblocked, 0.5 MB with
-the default ``block = 2**16``, which stays cache-resident and is as fast as one block at N = 1000,
-and keeps B = 64 vmapped sets at 64 × 0.5 MB). Compute stays O(N²); the paper's sets are N ≲ 10³.
+Search (``Neighbourhood.search``). The dense search visits every pair: per-point neighbourhoods
+of all N points need the N×N distances, computed in row blocks of ``max(1, block // N)`` queries
+(``lax.map`` with ``batch_size``), so memory is O(block) per point set instead of O(N²)
+(N = 5000: 5000² float64 = 200 MB unblocked, 0.5 MB with the default ``block = 2**16``, which
+stays cache-resident, and B = 64 vmapped sets take 64 × 0.5 MB). The ball and the biweight have
+compact support (nothing beyond ``radius``, resp. R, has weight), so the sorted search (the
+default from 256 points) skips what cannot be a neighbour: the valid points are sorted along
+their widest axis (one int32 sort), and each block of 32 consecutive sorted queries visits only
+the run of points that lies within the support of it along that axis, 128 points per pass. The
+mean spacing s̄ is found the same way (each query widens its window until the unvisited points
+are farther along the axis than its nearest one). The neighbourhoods are the same as the dense
+search's, so results agree to rounding; on the towel's sheet of N = 1000 points a block's run
+is ~25 % of the set, and the covariance pass takes ~0.4× the dense one's time. Compute is
+O(N · run), memory O(N · 128).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -56,6 +65,7 @@ __all__ = [
 ]
 
 _KINDS = ("knn", "radius", "adaptive")
+_SEARCHES = ("auto", "dense", "sorted")
 # 3 neighbours; the slack only absorbs rounding of Σw for hard weights.
 _MIN_COUNT = 3.0 - 1e-3
 
@@ -69,13 +79,23 @@ class Neighbourhood:
       k: number of neighbours for ``"knn"`` (clipped to N), query included.
       radius: ball radius for ``"radius"`` (point units); bandwidth in units of the mean
         nearest-neighbour spacing for ``"adaptive"``. Unused by ``"knn"``.
-      block: element budget of one block of the N×N distance matrix (memory bound).
+      block: element budget of one block of the N×N distance matrix (memory bound) of the
+        dense search.
+      search: how the neighbours of every point are found: ``"dense"`` (every pair, in row
+        blocks), ``"sorted"`` (``"radius"``/``"adaptive"`` only: the points are sorted along
+        their widest axis and each block of queries visits only the points within the support
+        along it) or ``"auto"`` (``"sorted"`` for ``"radius"``/``"adaptive"`` from
+        N = 256 points, ``"dense"`` otherwise). Both give the same neighbourhoods; sums may
+        differ in the last bits (another order). The sorted search loops a data-dependent
+        number of passes (``lax.while_loop``): jit, vmap and forward-mode derivatives work,
+        reverse-mode (``jax.grad``) needs ``"dense"``.
     """
 
     kind: str = "knn"
     k: int = 10
     radius: float = 5.0
     block: int = 2**16
+    search: str = "auto"
 
     def __post_init__(self):
         if self.kind not in _KINDS:
@@ -86,6 +106,11 @@ class Neighbourhood:
             raise ValueError(f"Neighbourhood.radius must be > 0, got {self.radius}")
         if int(self.block) < 1:
             raise ValueError(f"Neighbourhood.block must be >= 1, got {self.block}")
+        if self.search not in _SEARCHES:
+            raise ValueError(f"Neighbourhood.search must be one of {_SEARCHES}, got {self.search!r}")
+        if self.search == "sorted" and self.kind == "knn":
+            raise ValueError('Neighbourhood.search="sorted" needs kind "radius" or "adaptive" (a support '
+                             'radius); kNN searches densely: use search="auto" or "dense"')
         object.__setattr__(self, "k", int(self.k))
         object.__setattr__(self, "radius", float(self.radius))
         object.__setattr__(self, "block", int(self.block))
@@ -207,39 +232,54 @@ def _rows(fn, queries, n: int, block: int):
 
 
 _SPACING_QUERIES = 256
+_SORTED_MIN_N = 256  # below, one dense pass is as fast as sorting
 
 
-def _mean_spacing(p, v, block: int):
+def _search(nb: Neighbourhood, n: int) -> str:
+    if nb.search != "auto":
+        return nb.search
+    return "sorted" if nb.kind != "knn" and n >= _SORTED_MIN_N else "dense"
+
+
+def _mean_spacing(p, v, block: int, order=None):
     """Mean nearest-neighbour distance s̄ of the valid points (0 if fewer than 2).
 
     Estimated from every ``ceil(N / 256)``-th point as query (exact for N ≤ 256): O(256·N)
-    instead of another N×N pass; s̄ only sets the adaptive bandwidth.
+    instead of another N×N pass; s̄ only sets the adaptive bandwidth. With ``order`` (a
+    :class:`_Order`) each query visits only the points near it along the sorted axis (the same
+    nearest distances: a minimum does not depend on the order it is taken in).
     """
     n = p.shape[0]
     inf = jnp.asarray(jnp.inf, p.dtype)
     if n < 2:
         return jnp.zeros((), p.dtype)
     qi = jnp.arange(0, n, -(-n // _SPACING_QUERIES))
+    if order is None:
+        def nn(i):
+            d2 = jnp.where(v & (jnp.arange(n) != i), _sqdist(p[i], p), inf)
+            return jnp.min(d2)
 
-    def nn(i):
-        d2 = jnp.where(v & (jnp.arange(n) != i), _sqdist(p[i], p), inf)
-        return jnp.min(d2)
-
-    d2min = _rows(nn, qi, n, block)
+        d2min = _rows(nn, qi, n, block)
+    else:
+        d2min = _sorted_nn(p, v, qi, order)
     ok = v[qi] & jnp.isfinite(d2min)
     s = jnp.sum(jnp.where(ok, jnp.sqrt(jnp.where(ok, d2min, 0.0)), 0.0))
     return s / jnp.maximum(jnp.sum(ok), 1).astype(p.dtype)
 
 
-def _weights(q, p, nb: Neighbourhood, h):
-    """Neighbour weights (N,) of query q for the dense kinds (lost points are zeroed later, in
-    the moment features, so the N×N pass is only distances and weights)."""
-    d2 = _sqdist(q, p)
+def _weight(d2, nb: Neighbourhood, h):
+    """Neighbour weights of squared distances ``d2`` for the dense kinds (lost points are zeroed
+    in the moment features, so a pass is only distances and weights)."""
     if nb.kind == "radius":
-        return (d2 <= nb.radius**2).astype(p.dtype)
+        return (d2 <= nb.radius**2).astype(d2.dtype)
     # adaptive: biweight (1 − d²/R²)²₊ with R = h, C¹-smooth with compact support, no exp.
-    a = jnp.maximum(1.0 - d2 / jnp.maximum(h * h, jnp.finfo(p.dtype).tiny), 0.0)
+    a = jnp.maximum(1.0 - d2 * (1.0 / jnp.maximum(h * h, jnp.finfo(d2.dtype).tiny)), 0.0)
     return a * a
+
+
+def _reach(nb: Neighbourhood, h):
+    """Support radius of the weights: no point farther than this has a nonzero weight."""
+    return jnp.asarray(nb.radius, h.dtype) if nb.kind == "radius" else h
 
 
 def _cov_knn(q, p, v, nb: Neighbourhood):
@@ -255,23 +295,22 @@ def _cov_knn(q, p, v, nb: Neighbourhood):
     return dq.T @ dq / jnp.maximum(m, 1.0), m
 
 
-def _cov_dense(q, p, nb, h, feats):
-    """Weighted covariance from raw moments of centred points: ``feats`` = v·[1, p, p⊗p] (N, 10);
-    under vmap the weight rows become one matmul W @ feats. The count is Σ w (exact for the
-    ball; the effective neighbour count, self weight 1, for adaptive)."""
-    mom = _weights(q, p, nb, h) @ feats
-    m = jnp.maximum(mom[0], jnp.finfo(p.dtype).tiny)
-    mu = mom[1:4] / m
-    s2 = _sym(mom[4:10]) / m
-    return s2 - jnp.outer(mu, mu), mom[0]
+def _cov_from_moments(mom):
+    """Weighted covariance from raw moments ``mom`` (..., 10) = Σ_j w_j [1, p_j, p_j ⊗ p_j] of
+    centred points, and the count Σ w (exact for the ball; the effective neighbour count, self
+    weight 1, for adaptive)."""
+    m = jnp.maximum(mom[..., 0], jnp.finfo(mom.dtype).tiny)[..., None]
+    mu = mom[..., 1:4] / m
+    s2 = _sym(mom[..., 4:10] / m)
+    return s2 - mu[..., :, None] * mu[..., None, :], mom[..., 0]
 
 
 _IU = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 def _sym(six):
-    a, b, c, d, e, f = (six[i] for i in range(6))
-    return jnp.stack([jnp.stack([a, b, c]), jnp.stack([b, d, e]), jnp.stack([c, e, f])])
+    a, b, c, d, e, f = (six[..., i] for i in range(6))
+    return jnp.stack([jnp.stack([a, b, c], -1), jnp.stack([b, d, e], -1), jnp.stack([c, e, f], -1)], -2)
 
 
 def _moment_feats(p):
@@ -279,33 +318,210 @@ def _moment_feats(p):
     return jnp.concatenate([jnp.ones_like(p[:, :1]), p, outer], axis=1)
 
 
+# ----------------------------------------------------------------------------------------------
+# Sorted search: the points in order along their widest axis, so that the points within a
+# support radius of a block of neighbouring queries are one contiguous run of that order.
+
+_QUERY_BLOCK = 32  # queries per block of the sorted search
+_CHUNK = 128  # candidates visited per block and pass
+_NN_HALF = 32  # candidates per side and pass of the nearest-neighbour search
+_QUANTA_MARGIN = 3  # quanta of slack on every bound (floor and rounding of the quantised axis)
+
+
+class _Order(NamedTuple):
+    """The valid points sorted along the axis of their largest extent; lost points last.
+
+    Attributes:
+      perm: (N,) original index of each sorted position.  inv: (N,) sorted position of each point.
+      q: (N,) sorted coordinates along the axis quantised to ``top - 1`` steps over the
+        extent (int32, nondecreasing; ``top`` for lost points).
+      n_valid: () number of valid points.  scale: () quanta per unit length.  top: static.
+    """
+
+    perm: jax.Array
+    inv: jax.Array
+    q: jax.Array
+    n_valid: jax.Array
+    scale: jax.Array
+    top: int
+
+
+def _sort_order(p, v) -> _Order:
+    """Sort by one int32 key per point, ``q << s | index`` (unique, so the sort need not be
+    stable; a float argsort is ~10× slower on CPU)."""
+    n = p.shape[0]
+    dt = p.dtype
+    s = max(1, (n - 1).bit_length())
+    if s > 23:
+        raise ValueError(f"the sorted neighbour search takes at most 2**23 points, got N={n}; "
+                         'use Neighbourhood(search="dense")')
+    top = (1 << (31 - s)) - 1
+    big = jnp.finfo(dt).max
+    lo = jnp.min(jnp.where(v[:, None], p, big), 0)
+    hi = jnp.max(jnp.where(v[:, None], p, -big), 0)
+    ext = jnp.where(jnp.any(v), hi - lo, 0.0)
+    ax = jnp.argmax(ext)
+
+    def pick(a):
+        return jnp.where(ax == 0, a[..., 0], jnp.where(ax == 1, a[..., 1], a[..., 2]))
+
+    # the floor on the extent keeps scale finite (a cloud of coincident points: one quantum)
+    scale = (top - 1) / jnp.maximum(pick(ext), jnp.finfo(dt).tiny * 2.0 ** (31 - s))
+    q = jnp.where(v, jnp.clip(jnp.floor((pick(p) - pick(lo)) * scale), 0, top - 1), top).astype(jnp.int32)
+    keys = lax.sort((q << s) | jnp.arange(n, dtype=jnp.int32), is_stable=False)
+    perm = keys & ((1 << s) - 1)
+    inv = jnp.zeros(n, jnp.int32).at[perm].set(jnp.arange(n, dtype=jnp.int32))
+    return _Order(perm, inv, keys >> s, jnp.sum(v, dtype=jnp.int32), scale, top)
+
+
+def _count_below(a, v):
+    """Number of entries of the sorted int32 ``a`` below each of a few ``v`` (a searchsorted,
+    side "left") as one comparison pass, split in two halves (the default binary search is a
+    loop: ~30 µs on CPU for N = 1000)."""
+    count = jnp.sum(a[None, :] < v[:, None], axis=1, dtype=jnp.int32)
+    return jnp.split(count, 2)
+
+
+def _quanta(dist, order: _Order):
+    """A distance along the sorted axis in quanta, rounded up, with the margin (int32)."""
+    dist = jnp.maximum(dist, jnp.sqrt(jnp.finfo(dist.dtype).tiny)) * (1.0 + 1e-3)
+    return jnp.clip(jnp.ceil(dist * order.scale) + _QUANTA_MARGIN, 0, order.top).astype(jnp.int32)
+
+
+def _sorted_moments(p, order: _Order, reach, weight):
+    """``mom_i = Σ_j weight(‖p_j − p_i‖²) v_j [1, p_j, p_j ⊗ p_j]`` for every point (original
+    order), visiting for each block of sorted queries only the run of points within ``reach`` of
+    it along the axis.
+
+    A block's run is visited ``_CHUNK`` points per pass, passes repeat until the longest run is
+    done. A pass may read past the end of a block's run: those points are out of reach (weight
+    exactly 0) or lost or padding (moments 0), so nothing is masked and nothing counts twice.
+    """
+    n = p.shape[0]
+    dt = p.dtype
+    B, W = min(_QUERY_BLOCK, n), _CHUNK
+    nb = -(-n // B)
+    vs = (jnp.arange(n + W) < order.n_valid).astype(dt)
+    x, y, z = jnp.pad(p[order.perm], ((0, W), (0, 0))).T  # sorted, zeros after
+    # (10, N + W) rows v·[1, x, y, z, xx, xy, xz, yy, yz, zz] (as _moment_feats), 0 for lost
+    # points and padding
+    c = (x, y, z)
+    fT = jnp.stack([vs] + [a * vs for a in c] + [c[i] * c[j] * vs for i, j in _IU])
+    qT = jnp.pad(fT[1:4, :n], ((0, 0), (0, nb * B - n))).reshape(3, nb, B)
+    # a block's first and last valid query bound its run (q is nondecreasing)
+    first_pos = jnp.arange(nb, dtype=jnp.int32) * B
+    has = first_pos < order.n_valid
+    last_pos = jnp.clip(jnp.minimum(first_pos + B, order.n_valid) - 1, 0, n - 1)
+    dq = _quanta(reach, order)
+    lo, hi = _count_below(order.q, jnp.concatenate([order.q[first_pos] - dq, order.q[last_pos] + dq + 1]))
+    lo, hi = jnp.where(has, lo, 0), jnp.where(has, jnp.minimum(hi, order.n_valid), 0)
+    zero = jnp.zeros((), jnp.int32)
+
+    def one(t, acc):
+        start = jnp.minimum(lo + t * W, n)  # from n on, only padding
+        f = jax.vmap(lambda s: lax.dynamic_slice(fT, (zero, s), (fT.shape[0], W)))(start)  # (nb, 10, W)
+        d2 = ((f[:, None, 1, :] - qT[0][:, :, None]) ** 2 + (f[:, None, 2, :] - qT[1][:, :, None]) ** 2
+              + (f[:, None, 3, :] - qT[2][:, :, None]) ** 2)
+        return acc + jnp.einsum("biw,bkw->bik", weight(d2), f)
+
+    trips = jnp.max((hi - lo + W - 1) // W)
+    acc = lax.fori_loop(zero, trips, one, jnp.zeros((nb, B, fT.shape[0]), dt))
+    return acc.reshape(nb * B, -1)[:n][order.inv]
+
+
+def _sorted_nn(p, v, qi, order: _Order):
+    """Squared distance from each point ``qi`` to its nearest other valid point (inf if none).
+
+    Each pass visits the next ``_NN_HALF`` sorted positions on both sides of every query; a query
+    is done once the points not yet visited are farther along the axis than its nearest so far.
+    Lost points and the padding past both ends sit at infinity; a window that would leave the
+    array is moved back inside, so it may visit points again (a minimum does not mind).
+    """
+    n = p.shape[0]
+    dt = p.dtype
+    H = _NN_HALF
+    inf = jnp.asarray(jnp.inf, dt)
+    cs = jnp.where((jnp.arange(n) < order.n_valid)[:, None], p[order.perm], inf)
+    cT = jnp.pad(cs.T, ((0, 0), (H, H)), constant_values=inf)  # (3, N + 2H): position i at i + H
+    r = order.inv[qi]
+    x = p[qi]
+    qq = order.q[r]
+    zero = jnp.zeros((), jnp.int32)
+
+    def window(start):
+        start = jnp.clip(start + H, 0, n + H)
+        return jax.vmap(lambda s: lax.dynamic_slice(cT, (zero, s), (3, H)))(start)  # (S, 3, H)
+
+    def gap(pos, ok, sign):
+        g = sign * (qq - order.q[jnp.clip(pos, 0, n - 1)]) - _QUANTA_MARGIN
+        return jnp.where(ok, jnp.maximum(g, 0).astype(dt) / order.scale, inf)
+
+    def nearest(start):
+        c = window(start)
+        d2 = (c[:, 0] - x[:, 0:1]) ** 2 + (c[:, 1] - x[:, 1:2]) ** 2 + (c[:, 2] - x[:, 2:3]) ** 2
+        return jnp.min(d2, 1)
+
+    def body(c):
+        t, best, done = c
+        best = jnp.minimum(best, jnp.minimum(nearest(r - (t + 1) * H), nearest(r + 1 + t * H)))
+        left, right = r - (t + 1) * H - 1, r + (t + 1) * H + 1  # the nearest unvisited positions
+        far = jnp.minimum(gap(left, left >= 0, 1), gap(right, right < order.n_valid, -1))
+        return t + 1, best, done | (far * far >= best)
+
+    init = (zero, jnp.full(qi.shape, inf), ~v[qi])
+    return lax.while_loop(lambda c: ~jnp.all(c[2]), body, init)[1]
+
+
+# ----------------------------------------------------------------------------------------------
+# Neighbourhood covariance
+
+
 def _prepare(points, mask, nb: Neighbourhood):
-    """Valid points centred on their centroid (less cancellation in raw moments)."""
+    """Valid points centred on their centroid (less cancellation in raw moments), the adaptive
+    bandwidth and, for the sorted search, the order."""
     p, v = valid_points(points, mask)
     c, _ = centroid(p, v)
     p = jnp.where(v[:, None], p - c, 0.0)
-    h = _mean_spacing(p, v, nb.block) * nb.radius if nb.kind == "adaptive" else jnp.zeros((), p.dtype)
-    return p, v, c, h
+    order = _sort_order(p, v) if _search(nb, p.shape[0]) == "sorted" else None
+    if nb.kind == "adaptive":
+        h = _mean_spacing(p, v, nb.block, order) * nb.radius
+    else:
+        h = jnp.zeros((), p.dtype)
+    return p, v, c, h, order
 
 
-def _cov_fn(p, v, nb, h):
+def _covariance_entries(points, mask, nb: Neighbourhood):
+    """The six entries (c00, c01, c02, c11, c12, c22) of every neighbourhood covariance, each
+    (N,), the counts (0 for a lost point) and the valid flags (entries 0 where not valid)."""
+    p, v, _, h, order = _prepare(points, mask, nb)
+    n = p.shape[0]
     if nb.kind == "knn":
-        return lambda q: _cov_knn(q, p, v, nb)
-    feats = _moment_feats(p) * v[:, None].astype(p.dtype)
-    return lambda q: _cov_dense(q, p, nb, h, feats)
+        cov, count = _rows(lambda q: _cov_knn(q, p, v, nb), p, n, nb.block)
+        six = [cov[:, i, j] for i, j in _IU]
+    else:
+        if order is None:
+            feats = _moment_feats(p) * v[:, None].astype(p.dtype)
+            mom = _rows(lambda q: _weight(_sqdist(q, p), nb, h) @ feats, p, n, nb.block)
+        else:
+            mom = _sorted_moments(p, order, _reach(nb, h), lambda d2: _weight(d2, nb, h))
+        count = mom[:, 0]
+        m = jnp.maximum(count, jnp.finfo(p.dtype).tiny)
+        mu = [mom[:, 1 + i] / m for i in range(3)]
+        six = [mom[:, 4 + k] / m - mu[i] * mu[j] for k, (i, j) in enumerate(_IU)]
+    count = jnp.where(v, count, 0.0)
+    ok = v & (count >= _MIN_COUNT)
+    return [jnp.where(ok, x, 0.0) for x in six], count, ok
 
 
 def neighbourhood_covariance(points, mask, nb: Neighbourhood = Neighbourhood()):
     """Neighbourhood covariance of every point.
 
     Returns:
-      (C (N, 3, 3), count (N,) number of valid neighbours (Σ w for adaptive),
-      valid (N,): point valid and count ≥ 3).
+      (C (N, 3, 3), count (N,) number of valid neighbours (Σ w for adaptive; 0 for a lost
+      point), valid (N,): point valid and count ≥ 3).
     """
-    p, v, _, h = _prepare(points, mask, nb)
-    cov, count = _rows(_cov_fn(p, v, nb, h), p, p.shape[0], nb.block)
-    ok = v & (count >= _MIN_COUNT)
-    return jnp.where(ok[:, None, None], cov, 0.0), count, ok
+    six, count, ok = _covariance_entries(points, mask, nb)
+    return _sym(jnp.stack(six, -1)), count, ok
 
 
 def covariance_at(points, mask, index: int, nb: Neighbourhood = Neighbourhood()):
@@ -315,8 +531,12 @@ def covariance_at(points, mask, index: int, nb: Neighbourhood = Neighbourhood())
       (C (3, 3), count (), valid ()).
     """
     i = _norm_index(index, points.shape[0], "covariance_at")
-    p, v, _, h = _prepare(points, mask, nb)
-    cov, count = _cov_fn(p, v, nb, h)(p[i])
+    p, v, _, h, _ = _prepare(points, mask, nb)
+    if nb.kind == "knn":
+        cov, count = _cov_knn(p[i], p, v, nb)
+    else:
+        feats = _moment_feats(p) * v[:, None].astype(p.dtype)
+        cov, count = _cov_from_moments(_weight(_sqdist(p[i], p), nb, h) @ feats)
     ok = v[i] & (count >= _MIN_COUNT)
     return jnp.where(ok, cov, 0.0), count, ok
 

@@ -125,3 +125,15 @@ def test_soft_bins_change_smoothly_while_hard_bins_jump_on_a_slowly_bending_clou
     assert 0.35 < soft2.mean() / soft1.mean() < 0.65
     # Hard bins: some step moves a whole point's mass (≥ 1/N per block) — far larger jumps.
     assert hard1.max() > 3 * soft1.max()
+
+
+def test_the_histogram_of_a_large_set_is_the_same_with_the_sorted_and_the_dense_search(fpfh):
+    # from 256 points the adaptive neighbourhoods are found by sorting (search="auto")
+    rng = np.random.default_rng(12)
+    pts = ref.sheet(rng, n=600, bend=0.5)
+    mask = rng.uniform(size=600) > 0.05
+    for soft in (True, False):
+        h_s, ok_s = fpfh(pts, mask, 45, soft, F.Neighbourhood("adaptive", radius=5.0), VP)
+        h_d, ok_d = fpfh(pts, mask, 45, soft, F.Neighbourhood("adaptive", radius=5.0, search="dense"), VP)
+        assert bool(ok_s) and bool(ok_d)
+        np.testing.assert_allclose(h_s, h_d, rtol=0, atol=1e-12)

@@ -1,5 +1,7 @@
 """Geometry features against closed forms and an independent numpy loop (features_reference)."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -118,16 +120,18 @@ def test_sphere_normals_are_radial_and_face_a_viewpoint_at_the_centre(jitted):
     assert np.all(np.asarray(s) > 0) and np.all(np.asarray(s) < 0.02)
 
 
-@pytest.mark.parametrize("kind", ["knn", "radius", "adaptive"])
+@pytest.mark.parametrize("kind, search", [("knn", "dense"), ("radius", "dense"), ("adaptive", "dense"),
+                                          ("radius", "sorted"), ("adaptive", "sorted")])
 @pytest.mark.slow
-def test_covariance_surface_variation_and_normals_match_a_numpy_loop(kind, jitted, rng):
+def test_covariance_surface_variation_and_normals_match_a_numpy_loop(kind, search, jitted, rng):
     cov, sv, nrm = jitted
+    nb = dataclasses.replace(NBS[kind], search=search)
     pts = ref.sheet(rng, n=90)
     mask = rng.uniform(size=90) > 0.15
     pts[3] = np.nan  # lost even though mask is True
-    c, count, ok = cov(pts, mask, NBS[kind])
-    s, _ = sv(pts, mask, NBS[kind])
-    n, _ = nrm(pts, mask, NBS[kind], (0.0, 0.0, 10.0))
+    c, count, ok = cov(pts, mask, nb)
+    s, _ = sv(pts, mask, nb)
+    n, _ = nrm(pts, mask, nb, (0.0, 0.0, 10.0))
     v = ref.valid_of(pts, mask)
     kw = dict(KW[kind], spacing=ref.mean_spacing(pts, mask)) if kind == "adaptive" else KW[kind]
     checked = 0
@@ -145,6 +149,66 @@ def test_covariance_surface_variation_and_normals_match_a_numpy_loop(kind, jitte
         checked += 1
     assert checked > 40
     assert not np.any(np.asarray(ok)[~v])
+
+
+def _clouds(rng, dtype):
+    """Point sets for the sorted search: a bending sheet with lost and NaN points, two tight
+    clusters with far outliers (long runs along the sorted axis: several passes), a random
+    volume, coincident points, a set with 5 valid points and one with none."""
+    sheet = ref.sheet(rng, n=700, bend=0.5)
+    sheet_mask = rng.uniform(size=700) > 0.1
+    sheet[7] = np.nan
+    clusters = np.concatenate([0.01 * rng.normal(size=(300, 3)), 1.0 + 0.01 * rng.normal(size=(300, 3)),
+                               5.0 * rng.normal(size=(10, 3))])
+    few = np.zeros(300, bool)
+    few[:5] = True
+    out = [(sheet, sheet_mask), (clusters, np.ones(610, bool)), (rng.normal(size=(400, 3)), np.ones(400, bool)),
+           (np.zeros((300, 3)), np.ones(300, bool)), (rng.normal(size=(300, 3)), few),
+           (rng.normal(size=(300, 3)), np.zeros(300, bool))]
+    return [(p.astype(dtype), m) for p, m in out]
+
+
+@pytest.mark.parametrize("kind, radius", [("adaptive", 5.0), ("adaptive", 40.0), ("radius", 0.05), ("radius", 0.5)])
+def test_the_sorted_search_finds_the_same_neighbourhoods_as_the_dense_one(kind, radius, jitted, rng):
+    cov = jitted[0]
+    for pts, mask in _clouds(rng, np.float64):
+        c_d, n_d, ok_d = cov(pts, mask, F.Neighbourhood(kind, radius=radius, search="dense"))
+        c_s, n_s, ok_s = cov(pts, mask, F.Neighbourhood(kind, radius=radius, search="sorted"))
+        np.testing.assert_array_equal(ok_s, ok_d)
+        # raw moments about the centroid: rounding scales with the second moment |p_i − p_c|² + |C|
+        v = mask & np.all(np.isfinite(pts), 1)
+        d2 = np.sum((np.nan_to_num(pts) - pts[v].mean(0) if v.any() else pts * 0) ** 2, 1)
+        scale = d2 + np.abs(np.asarray(c_d)).max((1, 2))
+        assert np.all(np.abs(np.asarray(c_s) - np.asarray(c_d)) <= 1e-13 * scale[:, None, None])
+        if kind == "radius":
+            np.testing.assert_array_equal(n_s, n_d)  # the same neighbours, counted exactly
+        else:
+            np.testing.assert_allclose(n_s, n_d, rtol=1e-12, atol=1e-12)
+        assert np.all(np.isfinite(c_s)) and np.all(np.asarray(n_s)[~mask] == 0)
+
+
+def test_the_sorted_nearest_neighbour_spacing_equals_the_dense_one_exactly(rng):
+    # a minimum does not depend on the order: the adaptive bandwidth is the same number
+    for dtype in (np.float64, np.float32):
+        for pts, mask in _clouds(rng, dtype):
+            p, v = G.valid_points(jnp.asarray(pts), jnp.asarray(mask))
+            s_d = G._mean_spacing(p, v, 2**16)
+            s_s = G._mean_spacing(p, v, 2**16, G._sort_order(p, v))
+            assert float(s_s) == float(s_d)
+
+
+def test_auto_search_sorts_large_sets_and_vmaps_over_sets_with_different_pass_counts(rng):
+    nb = F.Neighbourhood("adaptive", radius=5.0)
+    assert G._search(nb, 255) == "dense" and G._search(nb, 256) == "sorted"
+    assert G._search(F.Neighbourhood("knn"), 10_000) == "dense"
+    clouds = [c for c in _clouds(rng, np.float64) if len(c[0]) == 300]
+    pts = np.stack([np.nan_to_num(c[0]) for c in clouds])
+    masks = np.stack([c[1] for c in clouds])
+    n_b, ok_b = jax.vmap(lambda p, m: G.normals(p, m, nb))(pts, masks)
+    for i in range(len(pts)):
+        n_i, ok_i = G.normals(pts[i], masks[i], dataclasses.replace(nb, search="dense"))
+        np.testing.assert_array_equal(ok_b[i], ok_i)
+        np.testing.assert_allclose(np.abs(np.sum(n_b[i] * n_i, 1))[ok_i], 1.0, atol=1e-9)
 
 
 def test_closed_form_eigh3_matches_lapack_on_random_and_planar_matrices(rng):
@@ -199,3 +263,7 @@ def test_bad_shapes_and_dtypes_raise_errors_naming_the_argument():
         F.pair_distance(np.zeros((5, 3)), np.ones(5, bool), (0, 5))
     with pytest.raises(ValueError, match="Neighbourhood.kind"):
         F.Neighbourhood("ball")
+    with pytest.raises(ValueError, match="Neighbourhood.search"):
+        F.Neighbourhood("adaptive", search="grid")
+    with pytest.raises(ValueError, match="kNN searches densely"):
+        F.Neighbourhood("knn", search="sorted")
