@@ -20,7 +20,13 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from fogpr_jax.features.geometry import Neighbourhood, centroid, normals, valid_points
+from fogpr_jax.features.geometry import (
+    Neighbourhood,
+    centroid,
+    eigh3,
+    normals,
+    valid_points,
+)
 
 __all__ = ["darboux_angles", "histogram", "extended_fpfh", "centroid_normal"]
 
@@ -42,8 +48,10 @@ def centroid_normal(n, ok, p, v, viewpoint):
     eps = jnp.sqrt(jnp.finfo(dt).eps)
     c, _ = centroid(p, v)
     d = jnp.where(v[:, None], p - c, 0.0)
-    _, vec = jnp.linalg.eigh(d.T @ d)
-    pca = vec[:, 0]
+    # Σ d dᵀ as one product with ones (the (3, N) @ (N, 3) dot is slower on CPU), and the
+    # closed-form eigenvector (LAPACK's eigh costs more than the rest of this function)
+    scatter = (jnp.ones_like(d[:, 0]) @ (d[:, :, None] * d[:, None, :]).reshape(-1, 9)).reshape(3, 3)
+    _, pca = eigh3(scatter)
     pca = jnp.where(jnp.dot(pca, viewpoint - c) < 0, -pca, pca)
     big = norm > eps * jnp.maximum(jnp.sum(ok), 1)
     nc = jnp.where(big, mean / jnp.where(big, norm, 1.0), pca)
@@ -58,18 +66,29 @@ def darboux_angles(points, normals_, ok, p_c, n_c):
     Returns:
       (cos_alpha (N,), cos_phi (N,), theta (N,), ok (N,): ok and p_i ≠ p_c); zeros where not ok.
     """
-    d = points - p_c
-    r2 = jnp.sum(d * d, -1)
+    # per component: (N,) arrays rather than (N, 3) rows (XLA's CPU code is slow on 3-wide axes)
+    d = [points[:, k] - p_c[k] for k in range(3)]
+    nr = [normals_[:, k] for k in range(3)]
+    r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
     ok = ok & (r2 > jnp.finfo(points.dtype).tiny)
-    e = d / jnp.sqrt(jnp.where(ok, r2, 1.0))[:, None]
-    u = jnp.broadcast_to(n_c, e.shape)
-    v = jnp.cross(e, u)
-    w = jnp.cross(u, v)
-    cos_a = jnp.sum(v * normals_, -1)
-    cos_p = jnp.sum(u * e, -1)
-    theta = jnp.arctan2(jnp.sum(w * normals_, -1), jnp.sum(u * normals_, -1))
+    r = jnp.sqrt(jnp.where(ok, r2, 1.0))
+    e = [x / r for x in d]
+    u = [n_c[k] for k in range(3)]
+    v = _cross(e, u)
+    w = _cross(u, v)
+    cos_a = _dot(v, nr)
+    cos_p = _dot(u, e)
+    theta = jnp.arctan2(_dot(w, nr), _dot(u, nr))
     z = jnp.zeros_like(cos_a)
     return jnp.where(ok, cos_a, z), jnp.where(ok, cos_p, z), jnp.where(ok, theta, z), ok
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def histogram(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic: bool = False):
@@ -86,7 +105,7 @@ def histogram(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic:
     if soft:
         t = t - 0.5  # bin centres at integers 0..bins-1
         if periodic:
-            t = jnp.mod(t, bins)
+            t = _wrap(t, bins)
             dist = jnp.abs(t[:, None] - b)
             dist = jnp.minimum(dist, bins - dist)
         else:
@@ -94,11 +113,17 @@ def histogram(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic:
         wts = jnp.maximum(0.0, 1.0 - dist)
     else:
         if periodic:
-            t = jnp.mod(t, bins)
+            t = _wrap(t, bins)
         idx = jnp.clip(jnp.floor(t), 0, bins - 1)
         wts = (idx[:, None] == b).astype(dt)
     h = jnp.sum(jnp.where(ok[:, None], wts, 0.0), 0)
     return h / jnp.maximum(jnp.sum(ok), 1).astype(dt)
+
+
+def _wrap(t, bins: int):
+    """``jnp.mod(t, bins)`` (the same value for t in [-bins, 2·bins)) without the float
+    remainder, which took XLA's CPU backend ~30 µs per 1000 values (a tenth of the histograms)."""
+    return t - bins * jnp.floor(t / bins)
 
 
 def extended_fpfh(points, mask, bins: int = 45, soft: bool = True,
