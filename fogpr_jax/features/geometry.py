@@ -374,11 +374,17 @@ def _sort_order(p, v) -> _Order:
     return _Order(perm, inv, keys >> s, jnp.sum(v, dtype=jnp.int32), scale, top)
 
 
-def _count_below(a, v):
+def _count_below(a, v, chunk: int = 32):
     """Number of entries of the sorted int32 ``a`` below each of a few ``v`` (a searchsorted,
-    side "left") as one comparison pass, split in two halves (the default binary search is a
-    loop: ~30 µs on CPU for N = 1000)."""
-    count = jnp.sum(a[None, :] < v[:, None], axis=1, dtype=jnp.int32)
+    side "left"), split in two halves: the chunks of ``chunk`` entries wholly below, then the
+    entries below in the next chunk. Two small comparison passes, where XLA's binary search is
+    a loop (~30 µs on CPU for N = 1000) and one full pass compares every pair."""
+    n = a.shape[0]
+    m = -(-n // chunk)
+    ap = jnp.pad(a, (0, m * chunk - n), constant_values=jnp.iinfo(jnp.int32).max)
+    k = jnp.minimum(jnp.sum(ap[chunk - 1::chunk][None, :] < v[:, None], axis=1, dtype=jnp.int32), m - 1)
+    part = ap[k[:, None] * chunk + jnp.arange(chunk, dtype=jnp.int32)]
+    count = k * chunk + jnp.sum(part < v[:, None], axis=1, dtype=jnp.int32)
     return jnp.split(count, 2)
 
 

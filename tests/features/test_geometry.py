@@ -267,3 +267,11 @@ def test_bad_shapes_and_dtypes_raise_errors_naming_the_argument():
         F.Neighbourhood("adaptive", search="grid")
     with pytest.raises(ValueError, match="kNN searches densely"):
         F.Neighbourhood("knn", search="sorted")
+
+
+def test_the_two_level_count_equals_a_searchsorted(rng):
+    for n in (1, 31, 32, 33, 1000):
+        a = np.sort(rng.integers(0, 50, n)).astype(np.int32)
+        v = rng.integers(-2, 53, 14).astype(np.int32)
+        got = np.concatenate(G._count_below(jnp.asarray(a), jnp.asarray(v)))
+        np.testing.assert_array_equal(got, np.searchsorted(a, v, side="left"))
