@@ -13,7 +13,9 @@ JAX starts, so XLA's thread pool has one thread; OpenBLAS gets one thread too):
 - whole cycle (observed points -> tracker -> features -> controller -> command) per task at the
   scene's number of feedback points and at N = 1000: ``control.robot_cycle(...).step`` with and
   without the tracker (float32 and float64 sensing), the same pieces as three separate jitted
-  calls, and the cycle inside a scan.
+  calls, and the cycle inside a scan; for a spec with neighbourhoods (the towel's FPFH) also the
+  float32 cycle with the dense neighbour search (``Neighbourhood(search="dense")``, the search
+  before the sorted one), in the same rounds.
 
 Every variant runs interleaved in rounds (each round: ``T`` calls of each); a variant's number
 is the median over rounds of its mean wall time per call, with the result fetched to the host
@@ -28,12 +30,14 @@ in it, so it is off here unless ``--mjx-flags``. JAX's asynchronous CPU dispatch
 
 Usage:
   python benchmarks/bench_controller.py [--quick] [--mjx-flags] [--async-dispatch] [--cpu N]
+                                        [--only controller,cycle] [--tasks towel_folding,...]
 Prints tables; saves benchmarks/results/controller.json (``--quick``: benchmarks/out/).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -50,6 +54,7 @@ def _args():
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last allowed)")
     ap.add_argument("--rounds", type=int, default=None)
     ap.add_argument("--only", default="", help="comma list: controller, cycle (default both)")
+    ap.add_argument("--tasks", default="", help="comma list of cycle tasks (default all four)")
     ap.add_argument("--out", default=None, help="JSON path")
     return ap.parse_args()
 
@@ -213,8 +218,16 @@ def _cloud_stream(n, T, seed):
     return out
 
 
+def _dense_search(spec):
+    """``spec`` with every neighbourhood searched densely, or None if it has none."""
+    terms = tuple(dataclasses.replace(t, neighbourhood=dataclasses.replace(t.neighbourhood, search="dense"))
+                  if hasattr(t, "neighbourhood") and t.neighbourhood.kind != "knn" else t for t in spec.terms)
+    return None if terms == spec.terms else dataclasses.replace(spec, terms=terms)
+
+
 def bench_cycle(task, n, T, rounds, M=300):
     spec = _spec(task, n)
+    dense = _dense_search(spec)
     model = gp.fogpr(max_capacity=M, dim_x=spec.dim, dim_y=P)
     ctrl = control.servo(model, 2)
     params = control.ServoParams(gp.GPParams(capacity=M), control.ControlParams())
@@ -225,44 +238,48 @@ def bench_cycle(task, n, T, rounds, M=300):
     pts_dev, seen_dev = jnp.asarray(pts), jnp.asarray(seen)
     x_goal = jnp.asarray(features.compute(spec, jnp.asarray(pts[-1] + 0.01), jnp.ones(n, bool))[0])
     variants, extra = {}, {}
-    for dtype_name, dtype in (("f32", jnp.float32), ("f64", jnp.float64)):
-        for use_tracker in (True, False):
-            name = f"cycle_{dtype_name}" + ("" if use_tracker else "_no_tracker")
-            cyc = control.robot_cycle(ctrl, spec, n, tracker=use_tracker, dtype=dtype)
-            cp = cyc.params(params, tp)
-            # fill the model in a scan of the same cycle (cycle_step), then time per call
-            state0 = control.CycleState(ctrl.init(params), features.tracker_init(n, dtype), jax.random.PRNGKey(0))
-            c_params = cp.unpack()
+    cases = [(d, t, spec, "") for d in (("f32", jnp.float32), ("f64", jnp.float64)) for t in (True, False)]
+    if dense is not None and n >= 256:  # below 256 points the default search is the dense one
+        cases.append((("f32", jnp.float32), True, dense, "_dense_search"))
+    for (dtype_name, dtype), use_tracker, spec_v, suffix in cases:
+        name = f"cycle_{dtype_name}" + ("" if use_tracker else "_no_tracker") + suffix
+        cyc = control.robot_cycle(ctrl, spec_v, n, tracker=use_tracker, dtype=dtype)
+        cp = cyc.params(params, tp)
+        # fill the model in a scan of the same cycle (cycle_step), then time per call
+        state0 = control.CycleState(ctrl.init(params), features.tracker_init(n, dtype), jax.random.PRNGKey(0))
+        c_params = cp.unpack()
 
-            @jax.jit
-            def scan(s, p, P_, S_, use_tracker=use_tracker):
-                return jax.lax.scan(lambda c, a: control.cycle_step(ctrl, spec, c, p, a[0], a[1], x_goal,
-                                                                   use_tracker), s, (P_, S_))
+        @jax.jit
+        def scan(s, p, P_, S_, use_tracker=use_tracker, spec_v=spec_v):
+            return jax.lax.scan(lambda c, a: control.cycle_step(ctrl, spec_v, c, p, a[0], a[1], x_goal,
+                                                               use_tracker), s, (P_, S_))
 
-            P_fill = pts_dev[:n_fill].astype(dtype)
-            s_full, _ = scan(state0, c_params, P_fill, seen_dev[:n_fill])
-            P_run, S_run = pts_dev[n_fill:].astype(dtype), seen_dev[n_fill:]
+        P_fill = pts_dev[:n_fill].astype(dtype)
+        s_full, _ = scan(state0, c_params, P_fill, seen_dev[:n_fill])
+        P_run, S_run = pts_dev[n_fill:].astype(dtype), seen_dev[n_fill:]
+        jax.block_until_ready(scan(s_full, c_params, P_run, S_run))
+        frames = [np.asarray(p, dtype) for p in pts[n_fill:]]
+        masks = [np.asarray(m) for m in seen[n_fill:]]
+        box = [cyc.pack(s_full, cp)]
+
+        def per_call(cyc=cyc, cp=cp, box=box, frames=frames, masks=masks):
+            s = box[0]
+            for i in range(T):
+                s, dp = cyc.step(s, cp, frames[i], masks[i], x_goal)
+                np.asarray(dp)
+            box[0] = s
+            return T
+
+        def in_scan(scan=scan, s_full=s_full, c_params=c_params, P_run=P_run, S_run=S_run):
             jax.block_until_ready(scan(s_full, c_params, P_run, S_run))
-            frames = [np.asarray(p, dtype) for p in pts[n_fill:]]
-            masks = [np.asarray(m) for m in seen[n_fill:]]
-            box = [cyc.pack(s_full, cp)]
+            return T
 
-            def per_call(cyc=cyc, cp=cp, box=box, frames=frames, masks=masks):
-                s = box[0]
-                for i in range(T):
-                    s, dp = cyc.step(s, cp, frames[i], masks[i], x_goal)
-                    np.asarray(dp)
-                box[0] = s
-                return T
-
-            def in_scan(scan=scan, s_full=s_full, c_params=c_params, P_run=P_run, S_run=S_run):
-                jax.block_until_ready(scan(s_full, c_params, P_run, S_run))
-                return T
-
-            variants[name] = per_call
-            variants[name + "_scan"] = in_scan
-            if dtype_name == "f32" and use_tracker:
-                extra["pieces"] = _pieces(ctrl, spec, n, params, tp, s_full, frames, masks, x_goal, T)
+        variants[name] = per_call
+        if suffix:  # the dense search: per call only
+            continue
+        variants[name + "_scan"] = in_scan
+        if dtype_name == "f32" and use_tracker:
+            extra["pieces"] = _pieces(ctrl, spec, n, params, tp, s_full, frames, masks, x_goal, T)
     variants.update(extra)
     res = _summary(_timed_rounds(variants, rounds), "cycle_f32_scan")
     return {"task": task, "n_points": n, "dim_x": spec.dim, "M": M, "variants": res}
@@ -306,12 +323,12 @@ def _print_steps(rows):
 def _print_cycles(rows):
     print("\nWhole cycle (points -> tracker -> features -> controller), µs per frame (median wall)")
     keys = ["cycle_f32", "cycle_f32_no_tracker", "cycle_f64", "cycle_f64_no_tracker", "pieces",
-            "cycle_f32_scan"]
-    print(f"{'task':>14} {'N':>5} {'d':>4} " + " ".join(f"{k:>21}" for k in keys))
+            "cycle_f32_scan", "cycle_f32_dense_search"]
+    print(f"{'task':>14} {'N':>5} {'d':>4} " + " ".join(f"{k:>22}" for k in keys))
     for r in rows:
         v = r["variants"]
         print(f"{r['task']:>14} {r['n_points']:>5} {r['dim_x']:>4} "
-              + " ".join(f"{v[k]['wall_us']:21.0f}" for k in keys))
+              + " ".join(f"{v[k]['wall_us']:22.0f}" if k in v else f"{'—':>22}" for k in keys))
 
 
 def main():
@@ -337,6 +354,11 @@ def main():
         ns = {t: [_scene_points(t)] + ([] if q else [1000]) for t in tasks}
         if q:
             tasks = ["peg_in_hole", "towel_folding"]
+        if a.tasks:
+            unknown = set(a.tasks.split(",")) - set(ns)
+            if unknown:
+                raise SystemExit(f"--tasks: unknown {sorted(unknown)}; choose from {sorted(ns)}")
+            tasks = a.tasks.split(",")
         for t in tasks:
             for n in ns[t]:
                 row = bench_cycle(t, n, 5 if q else 40, rounds, M=60 if q else 300)
