@@ -120,32 +120,6 @@ def histogram(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic:
     return h / jnp.maximum(jnp.sum(ok), 1).astype(dt)
 
 
-def _histograms(x, ok, bins: int, soft: bool):
-    """The three Darboux histograms of ``x`` (3, N) = (cos α, cos φ, θ) at once, as
-    :func:`histogram` computes each (the same weights): one (3, N, bins) weight array and one
-    product with the ok flags (three :func:`histogram` calls cost ~1.2× as much on CPU).
-
-    Returns:
-      (3·bins,) the three normalised histograms side by side.
-    """
-    dt = x.dtype
-    lo = jnp.asarray([r[0] for r in _RANGES], dt)[:, None]
-    hi = jnp.asarray([r[1] for r in _RANGES], dt)[:, None]
-    per = jnp.asarray([r[2] for r in _RANGES])[:, None, None]
-    t = ((x - lo) / (hi - lo) * bins)[:, :, None]
-    b = jnp.arange(bins, dtype=dt)
-    if soft:
-        t = t - 0.5
-        dist = jnp.abs(jnp.where(per, _wrap(t, bins), jnp.clip(t, 0.0, bins - 1.0)) - b)
-        wts = jnp.maximum(0.0, 1.0 - jnp.where(per, jnp.minimum(dist, bins - dist), dist))
-    else:
-        idx = jnp.clip(jnp.floor(jnp.where(per, _wrap(t, bins), t)), 0, bins - 1)
-        wts = (idx == b).astype(dt)
-    okf = jnp.where(ok, 1.0, 0.0).astype(dt)
-    h = jnp.einsum("n,knb->kb", okf, wts)  # values of points not ok are 0 here: finite weights
-    return (h / jnp.maximum(jnp.sum(ok), 1).astype(dt)).reshape(-1)
-
-
 def _wrap(t, bins: int):
     """``jnp.mod(t, bins)`` (the same value for t in [-bins, 2·bins)) without the float
     remainder, which took XLA's CPU backend ~30 µs per 1000 values (a tenth of the histograms)."""
@@ -168,4 +142,7 @@ def extended_fpfh(points, mask, bins: int = 45, soft: bool = True,
     c, _ = centroid(p, v)
     n_c, nc_ok = centroid_normal(n, ok, p, v, vp)
     ca, cp, th, use = darboux_angles(p, n, ok, c, n_c)
-    return _histograms(jnp.stack([ca, cp, th]), use, bins, soft), nc_ok & jnp.any(use)
+    # one histogram() per angle: XLA's CPU backend fuses the weights of a (3, N, bins) product
+    # with the flags into the product itself and runs that 25× slower than these reductions
+    hs = [histogram(x, use, lo, hi, bins, soft, per) for x, (lo, hi, per) in zip((ca, cp, th), _RANGES)]
+    return jnp.concatenate(hs), nc_ok & jnp.any(use)

@@ -137,16 +137,3 @@ def test_the_histogram_of_a_large_set_is_the_same_with_the_sorted_and_the_dense_
         h_d, ok_d = fpfh(pts, mask, 45, soft, F.Neighbourhood("adaptive", radius=5.0, search="dense"), VP)
         assert bool(ok_s) and bool(ok_d)
         np.testing.assert_allclose(h_s, h_d, rtol=0, atol=1e-12)
-
-
-@pytest.mark.parametrize("soft", [False, True])
-def test_the_three_histograms_at_once_equal_one_histogram_per_angle(soft):
-    from fogpr_jax.features import fpfh
-
-    rng = np.random.default_rng(13)
-    x = np.stack([rng.uniform(-1, 1, 300), rng.uniform(-1, 1, 300), rng.uniform(-np.pi, np.pi, 300)])
-    x[:, :3] = [[-1.0, 1.0, 0.0], [-1.0, 1.0, 0.0], [-np.pi, np.pi, 0.0]]  # the range ends
-    ok = rng.uniform(size=300) > 0.2
-    both = fpfh._histograms(jnp.asarray(x), jnp.asarray(ok), 45, soft)
-    each = [F.histogram(jnp.asarray(v), jnp.asarray(ok), lo, hi, 45, soft, per) for v, (lo, hi, per) in zip(x, fpfh._RANGES)]
-    np.testing.assert_allclose(both, np.concatenate(each), rtol=0, atol=1e-14)
