@@ -92,31 +92,55 @@ def _dot(a, b):
 
 
 def histogram(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic: bool = False):
-    """Normalised histogram of ``values`` over [lo, hi) with ``bins`` bins (dense, no scatter).
+    """Normalised histogram of ``values`` over [lo, hi) with ``bins`` bins.
 
     Soft: weight ``max(0, 1 − |t − b|)`` for bin centre b in bin coordinates t (θ: circular
-    distance), each value's weights summing to 1. Hard: one-hot of ``floor(t)`` clipped.
+    distance), each value's weights summing to 1: nonzero for the two centres around t only.
+    Hard: one-hot of ``floor(t)`` clipped.
     Returns:
       (bins,) summing to 1 when any value is ok, else zeros.
     """
+    return _scatter(_bin_weights(values, ok, lo, hi, bins, soft, periodic), ok, bins)
+
+
+def _bin_weights(values, ok, lo: float, hi: float, bins: int, soft: bool, periodic: bool):
+    """The bins each value falls in and its weights there: a list of (idx (N,), w (N,)), w 0
+    for values not ok.
+
+    A scatter-add of two weights per value, where the dense (N, bins) weights and their sum
+    over N took ~2.5× as long on CPU (N = 1000, float32).
+    """
     dt = values.dtype
+    values = jnp.where(ok, values, lo)  # any finite value: its weight is 0
+    okf = ok.astype(dt)
     t = (values - lo) / (hi - lo) * bins
-    b = jnp.arange(bins, dtype=dt)
+    if soft and bins == 1:  # one centre: its distance is the circular one for θ (weights < 1)
+        d = jnp.minimum(_wrap(t - 0.5, 1), 1.0 - _wrap(t - 0.5, 1)) if periodic else 0.0
+        return [(jnp.zeros(values.shape, jnp.int32), jnp.maximum(0.0, 1.0 - d) * okf)]
     if soft:
         t = t - 0.5  # bin centres at integers 0..bins-1
         if periodic:
             t = _wrap(t, bins)
-            dist = jnp.abs(t[:, None] - b)
-            dist = jnp.minimum(dist, bins - dist)
+            b0 = jnp.clip(jnp.floor(t), 0, bins - 1)
+            b1 = jnp.where(b0 >= bins - 1, 0.0, b0 + 1)  # the last centre's right neighbour is the first
         else:
-            dist = jnp.abs(jnp.clip(t, 0.0, bins - 1.0)[:, None] - b)
-        wts = jnp.maximum(0.0, 1.0 - dist)
-    else:
-        if periodic:
-            t = _wrap(t, bins)
-        idx = jnp.clip(jnp.floor(t), 0, bins - 1)
-        wts = (idx[:, None] == b).astype(dt)
-    h = jnp.sum(jnp.where(ok[:, None], wts, 0.0), 0)
+            t = jnp.clip(t, 0.0, bins - 1.0)
+            b0 = jnp.clip(jnp.floor(t), 0, bins - 2)
+            b1 = b0 + 1
+        f = t - b0  # the distance to b0; 1 − f to b1
+        return [(b0.astype(jnp.int32), (1.0 - f) * okf), (b1.astype(jnp.int32), f * okf)]
+    if periodic:
+        t = _wrap(t, bins)
+    return [(jnp.clip(jnp.floor(t), 0, bins - 1).astype(jnp.int32), okf)]
+
+
+def _scatter(parts, ok, size: int):
+    """Σ of the (idx, w) parts into ``size`` bins, normalised by the ok count; one scatter per
+    part (joined into one array first, XLA's CPU backend recomputes the angles per element)."""
+    dt = parts[0][1].dtype
+    h = jnp.zeros(size, dt)
+    for idx, w in parts:
+        h = h.at[idx].add(w, mode="promise_in_bounds")
     return h / jnp.maximum(jnp.sum(ok), 1).astype(dt)
 
 
@@ -142,7 +166,7 @@ def extended_fpfh(points, mask, bins: int = 45, soft: bool = True,
     c, _ = centroid(p, v)
     n_c, nc_ok = centroid_normal(n, ok, p, v, vp)
     ca, cp, th, use = darboux_angles(p, n, ok, c, n_c)
-    # one histogram() per angle: XLA's CPU backend fuses the weights of a (3, N, bins) product
-    # with the flags into the product itself and runs that 25× slower than these reductions
-    hs = [histogram(x, use, lo, hi, bins, soft, per) for x, (lo, hi, per) in zip((ca, cp, th), _RANGES)]
-    return jnp.concatenate(hs), nc_ok & jnp.any(use)
+    # the three histograms side by side in one array of 3·bins slots
+    parts = [(i + k * bins, w) for k, (x, (lo, hi, per)) in enumerate(zip((ca, cp, th), _RANGES))
+             for i, w in _bin_weights(x, use, lo, hi, bins, soft, per)]
+    return _scatter(parts, use, 3 * bins), nc_ok & jnp.any(use)

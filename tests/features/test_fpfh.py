@@ -137,3 +137,39 @@ def test_the_histogram_of_a_large_set_is_the_same_with_the_sorted_and_the_dense_
         h_d, ok_d = fpfh(pts, mask, 45, soft, F.Neighbourhood("adaptive", radius=5.0, search="dense"), VP)
         assert bool(ok_s) and bool(ok_d)
         np.testing.assert_allclose(h_s, h_d, rtol=0, atol=1e-12)
+
+
+def _dense_histogram(values, ok, lo, hi, bins, soft, periodic):
+    """The histogram as the dense (N, bins) weights of the docstring, in numpy."""
+    t = (values - lo) / (hi - lo) * bins
+    b = np.arange(bins)
+    if soft:
+        t = t - 0.5
+        if periodic:
+            t = np.mod(t, bins)
+            d = np.abs(t[:, None] - b)
+            d = np.minimum(d, bins - d)
+        else:
+            d = np.abs(np.clip(t, 0, bins - 1)[:, None] - b)
+        w = np.maximum(0.0, 1.0 - d)
+    else:
+        if periodic:
+            t = np.mod(t, bins)
+        w = (np.clip(np.floor(t), 0, bins - 1)[:, None] == b).astype(float)
+    return np.where(ok[:, None], w, 0.0).sum(0) / max(ok.sum(), 1)
+
+
+@pytest.mark.parametrize("bins", [1, 2, 45])
+@pytest.mark.parametrize("soft, periodic", [(True, False), (True, True), (False, False), (False, True)])
+def test_the_scattered_histogram_equals_the_dense_bin_weights(bins, soft, periodic):
+    rng = np.random.default_rng(bins)
+    lo, hi = (-np.pi, np.pi) if periodic else (-1.0, 1.0)
+    x = rng.uniform(lo, hi, 400)
+    x[:4] = [lo, hi, 0.5 * (lo + hi), np.nextafter(hi, lo)]  # range ends and a centre
+    ok = rng.uniform(size=400) > 0.2
+    x[np.flatnonzero(~ok)[:3]] = np.nan  # skipped values may be anything
+    h = F.histogram(jnp.asarray(x), jnp.asarray(ok), lo, hi, bins, soft, periodic)
+    np.testing.assert_allclose(h, _dense_histogram(np.nan_to_num(x), ok, lo, hi, bins, soft, periodic),
+                               rtol=0, atol=1e-14)
+    if not (soft and periodic and bins == 1):  # one circular centre: weights below 1
+        assert float(jnp.sum(h)) == pytest.approx(1.0, rel=1e-12)
