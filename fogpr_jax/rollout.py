@@ -106,6 +106,8 @@ class Trace(NamedTuple):
     var: jax.Array       # predictive variance at the query
     boost: jax.Array     # the adaptive gain's multiplier (1 when off)
     lost: jax.Array      # (n_feedback,) bool: feedback points lost in that observation
+    x_error: jax.Array   # (dim_x,) true features minus the goal's (which feature is off)
+    grippers: jax.Array  # (dim_y,) where the grippers are after the step (what the robot reached)
 
 
 class _Carry(NamedTuple):
@@ -209,7 +211,7 @@ def make_rollout(
         # Metrics use the noise-free feedback points (every scene provides true_feedback).
         pts = env.true_feedback(env_state, p_env)
         x_true, _ = feats(pts, jnp.ones(pts.shape[:1], bool))
-        return jnp.linalg.norm(x_true - x_goal)
+        return x_true - x_goal
 
     def run(params: RolloutParams, key) -> tuple[Metrics, Trace]:
         k_reset, k_loop, k_sense, k_demo = jax.random.split(key, 4)
@@ -217,7 +219,7 @@ def make_rollout(
         gp_mask = jnp.ones(env_state.goal_points.shape[:1], bool)
         x_goal, _ = feats(env_state.goal_points, gp_mask)
         sp = ServoParams(gp=params.gp, ctrl=params.ctrl._replace(dx_scale=params.ctrl.dx_scale * feature_unit))
-        e0 = error_of(env_state, params.env, x_goal)
+        e0 = jnp.linalg.norm(error_of(env_state, params.env, x_goal))
         p_drop, burst = params.env.dropout_prob, params.env.dropout_burst
         dp_demo = demo_motion(k_demo, params.env, params.ctrl).reshape(-1)
 
@@ -233,7 +235,8 @@ def make_rollout(
             true_fb = env.true_feedback(carry.env, params.env)
             se = jnp.mean(jnp.where(fresh[:, None], (est - true_fb) ** 2, 0.0))
             env_state = env.step(carry.env, params.env, dp.reshape(env.n_grippers, 3))
-            err = error_of(env_state, params.env, x_goal)
+            x_err = error_of(env_state, params.env, x_goal)
+            err = jnp.linalg.norm(x_err)
             lost = ~obs.feedback_mask
             new = _Carry(
                 env=env_state,
@@ -249,7 +252,8 @@ def make_rollout(
                 boost=carry.boost + ctrl_state.boost,
                 last_bad=jnp.where(err >= tol, t.astype(jnp.int32), carry.last_bad),
             )
-            return new, Trace(err, dp, ctrl_state.var, ctrl_state.boost, lost)
+            return new, Trace(err, dp, ctrl_state.var, ctrl_state.boost, lost, x_err,
+                              env_state.grippers.reshape(-1).astype(dtype))
 
         def strided(carry, t0):
             carry, tr = jax.lax.scan(one_step, carry, t0 + jnp.arange(stride))
@@ -271,7 +275,7 @@ def make_rollout(
             last_bad=jnp.asarray(-1, jnp.int32),
         )
         carry, trace = jax.lax.scan(strided, carry, jnp.arange(0, n_steps, stride))
-        final_err = error_of(carry.env, params.env, x_goal)
+        final_err = jnp.linalg.norm(error_of(carry.env, params.env, x_goal))
         ms = carry.ctrl.model
         metrics = Metrics(
             success=(carry.last_bad < n_steps - success_window) & ~carry.env.failed,

@@ -128,3 +128,18 @@ def test_mirror_learning_removes_the_null_space_drift_on_a_redundant_task(keys):
     assert float(runs[True].success.mean()) >= 0.5
     assert float(runs[False].success.mean()) <= 0.2
     assert float(jnp.median(runs[True].final_error)) < 0.1 * float(jnp.median(runs[False].final_error))
+
+
+def test_the_trace_says_which_feature_is_off_and_where_the_grippers_went(env, keys):
+    model = gp.make("fogpr", dim_x=6, dim_y=6, max_capacity=30)
+    ro = rollout.make_rollout(env, model, n_steps=20, tol=TOL, stride=1)
+    p = ro.default_params()
+    m, tr = jax.jit(ro.run)(p._replace(gp=p.gp._replace(capacity=30)), keys[0])
+    x_err, g, dp = np.asarray(tr.x_error), np.asarray(tr.grippers), np.asarray(tr.dp)
+    assert x_err.shape == (20, 6) and g.shape == (20, 6)
+    # the per-feature error is the vector whose norm the error trace and the metrics report
+    np.testing.assert_allclose(np.linalg.norm(x_err, axis=-1), np.asarray(tr.error), rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(x_err[-1]), float(m.final_error), rtol=1e-12)
+    # the synthetic rope's grippers move by exactly the command: the trace is where they went
+    np.testing.assert_allclose(np.diff(g, axis=0), dp[1:], atol=1e-12)
+    assert np.abs(dp).max() > 1e-4  # the loop moved
