@@ -104,15 +104,18 @@ def sim():
     return "\n".join(out)
 
 
-def physics():
-    d = _load("physics_success")
+def physics(name="physics_success"):
+    d = _load(name)
     if not d or "rows" not in d or not d["rows"] or "condition" not in d["rows"][0]:
         return ""
     m = d["meta"]
+    first = int(str(m["seeds"]).split("-")[0])
+    seen = (f"tuning seeds: tuning used {m['tuning_seeds']}" if first < 100
+            else f"never used for tuning; tuning: {m['tuning_seeds']}")
     tab = {}
     for r in d["rows"]:
         tab.setdefault(r["task"], {})[(r["method"], r["condition"])] = r
-    methods = [k for k in ("fogpr", "fogpr_fixed", "linear", "offline")
+    methods = [k for k in ("fogpr", "fogpr_prev", "fogpr_fixed", "linear", "offline")
                if any((k, "clean") in v for v in tab.values())]
     head = ["task"] + [f"{k} {c}" for k in methods for c in ("clean", "noisy")]
     rows = []
@@ -131,7 +134,7 @@ def physics():
             resc.append((task, k, c, conv, rc["n_invalid"], rc["n_nonfinite"], rc["n_query_clipped"],
                          rc["n_gated"], rc["n_saturated"], rc["gp_guard"] + rc["gp_skipped"], rc["sim_failed"]))
     return "\n".join([
-        f"**Closed-loop success**, seeds {m['seeds']} (never used for tuning; tuning: {m['tuning_seeds']}), "
+        f"**Closed-loop success** ({name}.json), seeds {m['seeds']} ({seen}), "
         f"{m['steps']} steps, k/n (median final/initial error); noisy = 1 mm noise + 10 % dropout in "
         f"bursts of 5 frames",
         _table(head, rows), "",
@@ -141,6 +144,7 @@ def physics():
 
 
 if __name__ == "__main__":
-    for part in (physics(), gp(), features(), controller(), sim()):
+    for part in (physics(), physics("physics_success_base_16seeds"), physics("physics_success_tuning"), gp(),
+                 features(), controller(), sim()):
         if part:
             print(part, end="\n\n")
