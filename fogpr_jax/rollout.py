@@ -207,8 +207,9 @@ def make_rollout(
         n = jnp.maximum(jnp.asarray(ctrl_p.demo_steps, dtype), 1.0)
         return ctrl_p.demo_scale * total / n
 
-    def error_of(env_state, p_env, x_goal):
-        # Metrics use the noise-free feedback points (every scene provides true_feedback).
+    def x_error_of(env_state, p_env, x_goal):
+        # True features minus the goal's, from the noise-free feedback points (every scene
+        # provides true_feedback); metrics and traces report its norm.
         pts = env.true_feedback(env_state, p_env)
         x_true, _ = feats(pts, jnp.ones(pts.shape[:1], bool))
         return x_true - x_goal
@@ -219,7 +220,7 @@ def make_rollout(
         gp_mask = jnp.ones(env_state.goal_points.shape[:1], bool)
         x_goal, _ = feats(env_state.goal_points, gp_mask)
         sp = ServoParams(gp=params.gp, ctrl=params.ctrl._replace(dx_scale=params.ctrl.dx_scale * feature_unit))
-        e0 = jnp.linalg.norm(error_of(env_state, params.env, x_goal))
+        e0 = jnp.linalg.norm(x_error_of(env_state, params.env, x_goal))
         p_drop, burst = params.env.dropout_prob, params.env.dropout_burst
         dp_demo = demo_motion(k_demo, params.env, params.ctrl).reshape(-1)
 
@@ -235,7 +236,7 @@ def make_rollout(
             true_fb = env.true_feedback(carry.env, params.env)
             se = jnp.mean(jnp.where(fresh[:, None], (est - true_fb) ** 2, 0.0))
             env_state = env.step(carry.env, params.env, dp.reshape(env.n_grippers, 3))
-            x_err = error_of(env_state, params.env, x_goal)
+            x_err = x_error_of(env_state, params.env, x_goal)
             err = jnp.linalg.norm(x_err)
             lost = ~obs.feedback_mask
             new = _Carry(
@@ -275,7 +276,7 @@ def make_rollout(
             last_bad=jnp.asarray(-1, jnp.int32),
         )
         carry, trace = jax.lax.scan(strided, carry, jnp.arange(0, n_steps, stride))
-        final_err = jnp.linalg.norm(error_of(carry.env, params.env, x_goal))
+        final_err = jnp.linalg.norm(x_error_of(carry.env, params.env, x_goal))
         ms = carry.ctrl.model
         metrics = Metrics(
             success=(carry.last_bad < n_steps - success_window) & ~carry.env.failed,
