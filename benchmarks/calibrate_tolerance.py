@@ -2,6 +2,7 @@
 
     python benchmarks/calibrate_tolerance.py                 # 5 mm, seeds 0-15, all five tasks
     python benchmarks/calibrate_tolerance.py --offset-mm 5,10 --tasks towel_folding
+    python benchmarks/calibrate_tolerance.py --tasks plastic_sheet --feature centroid_root_surface_variation
 
 For each seed, the scene's scripted goal motion (``env.goal_actions``, the motion ``env.reset``
 uses to make a reachable goal) is played twice from the settled start: once in full (the goal)
@@ -40,9 +41,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TASKS = sim.SCENE_NAMES  # the MuJoCo scenes
 
 
-def calibrate(task: str, offsets, seeds):
-    """Per offset: the feature errors (len(seeds),) of stopping ``offset`` short of the goal."""
-    env = sim.load(task, backend="c", robot=False)
+def calibrate(task: str, offsets, seeds, feature: str | None = None):
+    """Per offset: the feature errors (len(seeds),) of stopping ``offset`` short of the goal
+    (``feature``: another feature spec for the scene than its own)."""
+    env = sim.load(task, backend="c", robot=False, **({"feature": feature} if feature else {}))
     spec = features_lib.make_spec(env.feature, **dict(env.feature_kwargs))
     p = env.default_params()
     start = env.initial_state()
@@ -77,6 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", nargs="*", default=list(TASKS))
     ap.add_argument("--offset-mm", default="5", help="comma-separated gripper errors (mm)")
     ap.add_argument("--seeds", type=int, default=16, help="seeds 0..n-1 (tuning seeds)")
+    ap.add_argument("--feature", default=None, help="another feature spec for the scenes (default: their own)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "tolerance.json"))
     args = ap.parse_args(argv)
     offsets = [float(v) / 1000 for v in args.offset_mm.split(",")]
@@ -85,7 +88,7 @@ def main(argv=None) -> int:
     print(f"{'task':26s} {'gripper err':>11s} {'feature err median':>18s} {'p25':>8s} {'p75':>8s} "
           f"{'start err':>9s} {'tol now':>8s}", flush=True)
     for task in args.tasks:
-        env, res = calibrate(task, offsets, seeds)
+        env, res = calibrate(task, offsets, seeds, args.feature)
         for off, (err, err0, failed) in res.items():
             tol = env.success_tol
             rows.append(dict(task=task, feature=env.feature, offset_m=off, seeds=f"0-{seeds[-1]}",

@@ -7,12 +7,13 @@ purpose: they define the task's feature, configs name them, and no sweep varies 
 
 Registry (``make_spec(name, **overrides)``), named by what the spec computes:
 
-==============================  ==========================================  =====
-``centroid_pair_distance``      [centroid, distance of ``pair``]            4-D
-``centroid_surface_variation``  [centroid, surface variation at ``point``]  4-D
-``two_points``                  [positions of ``points`` (two indices)]     6-D
-``extended_fpfh``               extended FPFH, 3 × ``bins`` (45)            135-D
-==============================  ==========================================  =====
+===================================  =============================================  =====
+``centroid_pair_distance``           [centroid, distance of ``pair``]               4-D
+``centroid_surface_variation``       [centroid, surface variation at ``point``]     4-D
+``centroid_root_surface_variation``  [centroid, √(surface variation) at ``point``]  4-D
+``two_points``                       [positions of ``points`` (two indices)]        6-D
+``extended_fpfh``                    extended FPFH, 3 × ``bins`` (45)               135-D
+===================================  =============================================  =====
 
 The names of the scenes that use them (``rolled_towel``, ``plastic_sheet``, ``peg_in_hole``,
 ``towel_folding``) are kept as aliases (:data:`ALIASES`); ``fogpr_jax.sim.registry`` says which
@@ -142,14 +143,21 @@ class PairDistance:
 
 @dataclasses.dataclass(frozen=True)
 class SurfaceVariation:
-    """Surface variation σ = λ0/(λ0+λ1+λ2) around point ``index`` (1-D)."""
+    """Surface variation σ = λ0/(λ0+λ1+λ2) around point ``index`` (1-D); its square root with
+    ``root=True``.
+
+    σ grows with the square of a bend (λ0 is the out-of-plane variance), so near a flat sheet a
+    bend barely changes it; √σ (the out-of-plane spread over the total spread) grows linearly.
+    """
 
     index: int = 0
     neighbourhood: Neighbourhood = Neighbourhood()
+    root: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "index", int(self.index))
         object.__setattr__(self, "neighbourhood", _as_nb(self.neighbourhood))
+        object.__setattr__(self, "root", bool(self.root))
 
     @property
     def dim(self) -> int:
@@ -157,6 +165,9 @@ class SurfaceVariation:
 
     def __call__(self, points, mask):
         s, ok = _geo.surface_variation_at(points, mask, self.index, self.neighbourhood)
+        if self.root:
+            pos = s > 0
+            s = jnp.where(pos, jnp.sqrt(jnp.where(pos, s, 1.0)), 0.0)  # where-before-sqrt: finite grads at 0
         return s[None], ok
 
 
@@ -258,6 +269,12 @@ def _centroid_surface_variation(point=0, neighbourhood=Neighbourhood("knn", k=10
     return FeatureSpec("centroid_surface_variation", (Centroid(min_fraction), SurfaceVariation(point, neighbourhood)))
 
 
+def _centroid_root_surface_variation(point=0, neighbourhood=Neighbourhood("knn", k=10), min_fraction=1.0):
+    # Not a scene's default: on the plastic sheet it did no better than σ itself (README).
+    return FeatureSpec("centroid_root_surface_variation",
+                       (Centroid(min_fraction), SurfaceVariation(point, neighbourhood, root=True)))
+
+
 def _two_points(points=(0, -1)):
     if len(tuple(points)) != 2:
         raise ValueError(f"two_points tracks two points, got points={points}")
@@ -272,6 +289,7 @@ def _extended_fpfh(bins=45, soft=True, neighbourhood=Neighbourhood("adaptive", r
 _REGISTRY: dict[str, Callable[..., FeatureSpec]] = {
     "centroid_pair_distance": _centroid_pair_distance,
     "centroid_surface_variation": _centroid_surface_variation,
+    "centroid_root_surface_variation": _centroid_root_surface_variation,
     "two_points": _two_points,
     "extended_fpfh": _extended_fpfh,
 }

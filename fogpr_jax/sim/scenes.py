@@ -333,7 +333,7 @@ def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
         mid = int(ij[:, 1].max()) // 2
         idx = tuple(_select(ij, x=int(x), y=mid, z=0)[0] for x in xs)
         return idx, {"pair": (0, len(idx) - 1)}
-    if cfg.feature == "centroid_surface_variation":
+    if cfg.feature in ("centroid_surface_variation", "centroid_root_surface_variation"):
         k = int(round(np.sqrt(cfg.n_feedback)))
         xs = np.unique(np.rint(np.linspace(1, nx - 1, k)).astype(int))
         ys = np.unique(np.rint(np.linspace(0, ny, k)).astype(int))

@@ -100,6 +100,18 @@ def test_values_match_numpy(specs, compute, batch):
     np.testing.assert_allclose(x, np.r_[c, s_ref], atol=1e-10)
 
 
+def test_root_surface_variation_is_the_root_and_grows_linearly_with_a_bend(specs, compute, batch):
+    pts, mask = batch[0][0], batch[1][0]
+    x, ok = compute(specs["plastic_sheet"], pts, mask)
+    xr, okr = compute(F.make_spec("centroid_root_surface_variation", point=4, min_fraction=0.0), pts, mask)
+    np.testing.assert_allclose(xr, np.r_[x[:3], np.sqrt(x[3])], rtol=1e-12)
+    assert bool(ok) and bool(okr) and 0.0 < float(x[3]) < float(xr[3])  # the root is larger below 1
+    # near flat, a bend moves the root ~linearly: twice the bend, ~twice the root, ~4x the variation
+    flat = [np.asarray(compute(F.make_spec("centroid_root_surface_variation", point=4), ref.sheet(
+        np.random.default_rng(1), n=N, bend=b), np.ones(N, bool))[0][3]) for b in (0.02, 0.04)]
+    assert 1.7 < flat[1] / flat[0] < 2.3
+
+
 def test_lost_points_give_invalid_flags_and_finite_values(specs, compute, batch):
     pts, mask = batch[0][0].copy(), batch[1][0].copy()
     pts[-1] = np.nan  # the rolled towel's pair point is lost

@@ -60,3 +60,11 @@ def test_the_table_and_the_config_import_without_mujoco_or_jax():
             "print(sorted(m for m in ('mujoco', 'jax') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_plastic_sheet_takes_the_root_surface_variation_at_the_same_points():
+    a = sim.scenes.build(sim.default_config("plastic_sheet"))[1]
+    b = sim.scenes.build(sim.default_config("plastic_sheet", feature="centroid_root_surface_variation"))[1]
+    assert b.feedback_idx == a.feedback_idx and dict(b.feature_kwargs) == dict(a.feature_kwargs)
+    with pytest.raises(ValueError, match="unknown feature 'centroid_sv'"):
+        sim.scenes.build(sim.default_config("plastic_sheet", feature="centroid_sv"))
