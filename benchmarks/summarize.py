@@ -124,7 +124,8 @@ def physics(name="physics_success"):
         for k in methods:
             for c in ("clean", "noisy"):
                 r = v.get((k, c))
-                cells.append("—" if r is None else f"{r['successes']}/{r['n']} ({r['ratio_median']:.3f})")
+                cells.append("—" if r is None else f"{r['successes']}/{r['n']}" + (
+                    "" if r["ratio_median"] is None else f" ({r['ratio_median']:.3f})"))
         rows.append((task, *cells))
     resc = []
     for task, v in tab.items():
@@ -144,7 +145,7 @@ def physics(name="physics_success"):
 
 
 if __name__ == "__main__":
-    for part in (physics(), physics("physics_success_base_16seeds"), physics("physics_success_tuning"), gp(),
+    for part in (physics(), physics("physics_success_base"), physics("physics_success_tuning"), gp(),
                  features(), controller(), sim()):
         if part:
             print(part, end="\n\n")
