@@ -115,8 +115,9 @@ def physics(name="physics_success"):
     tab = {}
     for r in d["rows"]:
         tab.setdefault(r["task"], {})[(r["method"], r["condition"])] = r
-    methods = [k for k in ("fogpr", "fogpr_prev", "fogpr_fixed", "linear", "offline")
-               if any((k, "clean") in v for v in tab.values())]
+    known = ("fogpr", "fogpr_prev", "fogpr_fixed", "linear", "offline")
+    others = sorted({k for v in tab.values() for (k, _) in v} - set(known))
+    methods = [k for k in (*known, *others) if any((k, "clean") in v for v in tab.values())]
     head = ["task"] + [f"{k} {c}" for k in methods for c in ("clean", "noisy")]
     rows = []
     for task, v in tab.items():

@@ -27,6 +27,7 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from fogpr_jax import features as features_lib
 from fogpr_jax.control.servo import COUNTERS, ControlParams, ServoParams, servo
@@ -183,6 +184,14 @@ def make_rollout(
     # motion as a metric feature (1 for centroids, positions, distances); dx_scale is given in
     # metric units and scaled here, so one parameter set serves every task.
     feature_unit = float(getattr(env, "feature_unit", 1.0))
+    weights = tuple(getattr(env, "feature_weights", ()) or ())
+    if weights:
+        w = np.asarray(weights, float)
+        if w.shape != (spec.dim,) or not np.all(np.isfinite(w) & (w > 0)):
+            raise ValueError(f"feature_weights must hold {spec.dim} positive finite numbers (one per "
+                             f"dimension of the feature '{env.feature}'), got {weights}")
+        # per-feature unit of the controller's inputs: dx_scale * feature_unit / weight
+        feature_unit = feature_unit / w
     has_demo = hasattr(env, "goal_actions")
 
     def feats(points, mask):
@@ -219,7 +228,8 @@ def make_rollout(
         env_state = env.reset(k_reset, params.env)
         gp_mask = jnp.ones(env_state.goal_points.shape[:1], bool)
         x_goal, _ = feats(env_state.goal_points, gp_mask)
-        sp = ServoParams(gp=params.gp, ctrl=params.ctrl._replace(dx_scale=params.ctrl.dx_scale * feature_unit))
+        sp = ServoParams(gp=params.gp, ctrl=params.ctrl._replace(
+            dx_scale=params.ctrl.dx_scale * jnp.asarray(feature_unit, dtype)))
         e0 = jnp.linalg.norm(x_error_of(env_state, params.env, x_goal))
         p_drop, burst = params.env.dropout_prob, params.env.dropout_burst
         dp_demo = demo_motion(k_demo, params.env, params.ctrl).reshape(-1)

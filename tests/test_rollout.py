@@ -109,6 +109,35 @@ def test_bad_rollout_settings_are_rejected_by_name(env):
     with pytest.raises(ValueError, match="dim_x=6"):
         rollout.make_rollout(env, gp.make("fogpr", dim_x=4, dim_y=6, max_capacity=10),
                              n_steps=10, tol=TOL)
+    with pytest.raises(ValueError, match=r"feature_weights must hold 6 positive finite numbers"):
+        rollout.make_rollout(_Weighted(env, (1.0, 2.0)), model, n_steps=10, tol=TOL)
+    with pytest.raises(ValueError, match=r"feature_weights must hold 6 positive finite numbers"):
+        rollout.make_rollout(_Weighted(env, (1.0,) * 5 + (0.0,)), model, n_steps=10, tol=TOL)
+
+
+class _Weighted:
+    """The scene with per-feature weights of the controller's normalisation."""
+
+    def __init__(self, env, weights):
+        self._env, self.feature_weights = env, tuple(weights)
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+
+def test_feature_weights_divide_the_controllers_feature_unit(env, keys):
+    # Equal weights of 2 are the scalar dx_scale halved: the same rollout to the last bit.
+    model = gp.make("fogpr", dim_x=6, dim_y=6, max_capacity=30)
+    ro = rollout.make_rollout(env, model, n_steps=40, tol=TOL, stride=40)
+    ro_w = rollout.make_rollout(_Weighted(env, (2.0,) * 6), model, n_steps=40, tol=TOL, stride=40)
+    p = ro.default_params()
+    p = p._replace(gp=p.gp._replace(capacity=30))
+    half = p._replace(ctrl=p.ctrl._replace(dx_scale=p.ctrl.dx_scale / 2))
+    m_w, _ = jax.jit(ro_w.run)(p, keys[0])
+    m_h, _ = jax.jit(ro.run)(half, keys[0])
+    m_1, _ = jax.jit(ro.run)(p, keys[0])
+    np.testing.assert_allclose(m_w.final_error, m_h.final_error, rtol=1e-9)
+    assert abs(float(m_w.final_error) - float(m_1.final_error)) > 1e-9  # the weights did act
 
 
 @pytest.mark.slow

@@ -70,7 +70,8 @@ class ControlParams(NamedTuple):
         0 commands the predictive mean.
       warmup_steps: number of initial random moves (the paper moved the robot by hand at first).
       warmup_scale: std of each coordinate of a warm-up move (metres).
-      dx_scale: feature-velocity unit of the model's inputs (features per step).
+      dx_scale: feature-velocity unit of the model's inputs (features per step); a scalar, or
+        one per feature (``(dim_x,)``, a per-feature weighting of the inputs and queries).
       dp_scale: gripper-velocity unit of the model's outputs (metres per step).
       max_query: trust region: largest norm of the query eta*(x_goal - x)/dx_scale, in units of
         the RMS norm of the model's stored inputs (models without stored points: model-input
@@ -148,8 +149,9 @@ class ServoState(NamedTuple):
         of its points measured.
       anchor_seen: whether the anchor frame had ``min_seen`` of its points measured.
       x_last: (dim_x,) features at the last step; req_last: (dim_x,) the feature change the
-        last command asked for (zero when it was not a plain control step: invalid, cut,
-        warm-up or demonstration); prog_num, prog_den: EMAs of Δx·r and r·r (adaptive gain);
+        last command asked for, in the model's input units (``dx_scale``; zero when it was not
+        a plain control step: invalid, cut, warm-up or demonstration); prog_num, prog_den:
+        EMAs of Δx·r and r·r in those units (adaptive gain);
         boost: the gain multiplier used at the last step (1 with ``gain_adapt = 0``).
     """
 
@@ -322,13 +324,15 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
 
         model_state = jax.lax.cond(learn, learn_fn, lambda s: s, state.model)
 
-        # Adaptive gain: how much of what the last command asked for did the features do?
+        # Adaptive gain: how much of what the last command asked for did the features do? (In
+        # the model's input units, so that a per-feature dx_scale weights it as it weights the
+        # queries; with a scalar dx_scale the ratio is the same in feature units.)
         beta = jnp.asarray(cp.gain_adapt, dtype)
         r = state.req_last
         rr = jnp.dot(r, r)
         upd_prog = (beta > 0) & valid & (rr > 0)
-        prog_num = jnp.where(upd_prog, (1 - beta) * state.prog_num + beta * jnp.dot(x - state.x_last, r),
-                             state.prog_num)
+        prog_num = jnp.where(upd_prog, (1 - beta) * state.prog_num
+                             + beta * jnp.dot((x - state.x_last) / cp.dx_scale, r), state.prog_num)
         prog_den = jnp.where(upd_prog, (1 - beta) * state.prog_den + beta * rr, state.prog_den)
         max_boost = jnp.maximum(jnp.asarray(cp.max_boost, dtype), 1.0)
         g_hat = prog_num / jnp.maximum(prog_den, jnp.finfo(dtype).tiny)
@@ -383,7 +387,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             n_unmeasured=state.n_unmeasured + one(unmeasured),
             anchor_seen=jnp.where(re_anchor, measured, state.anchor_seen),
             x_last=jnp.where(valid, x, state.x_last),
-            req_last=jnp.where(valid & finite & ~saturated & ~scripted, q * cp.dx_scale, 0.0),
+            req_last=jnp.where(valid & finite & ~saturated & ~scripted, q, 0.0),
             prog_num=prog_num,
             prog_den=prog_den,
             boost=boost,

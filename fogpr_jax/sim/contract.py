@@ -7,7 +7,8 @@ over, never traced); the functions are pure and traceable, and take the numbers 
 pytree (``default_params()``) so a sweep vmaps over it.
 
 Optional members the rollout uses where present: ``feature_unit`` (how much the feature moves
-per metre of gripper motion relative to a metric feature; 1 if absent) and
+per metre of gripper motion relative to a metric feature; 1 if absent), ``feature_weights`` (one
+weight per feature dimension of the controller's normalisation; all 1 if absent or empty) and
 ``goal_actions(key, params)`` (the scripted goal motion, the start-of-episode demonstration;
 none if absent).
 """

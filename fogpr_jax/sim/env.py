@@ -179,6 +179,10 @@ class Env:
         return self.config.feature_unit
 
     @property
+    def feature_weights(self) -> tuple:
+        return tuple(self.config.feature_weights)
+
+    @property
     def control_dt(self) -> float:
         return self.config.control_dt
 

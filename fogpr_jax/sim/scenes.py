@@ -72,6 +72,10 @@ class SceneConfig:
         a metric feature (1 for centroids, positions, distances; the towel's histogram moves
         ~10x as much: median 0.05 per 6 mm step). The rollout multiplies the controller's
         ``dx_scale`` by it, so one controller setting serves every scene.
+      feature_weights: per-feature weights of the controller's normalisation, one per feature
+        dimension (``()``: all 1): feature i enters the model's inputs and queries in units of
+        ``dx_scale · feature_unit / feature_weights[i]``, so a heavier feature counts for more
+        in the kernel distance and the query. Success is judged on the unweighted feature.
       feature: the scene's feature spec (a ``fogpr_jax.features.make_spec`` name; it also picks
         where the feedback points sit, see ``_feedback``); success_tol: the default success
         tolerance on its feature error. Both default to the scene's entry in
@@ -113,6 +117,7 @@ class SceneConfig:
     dropout_prob: float = 0.0
     dropout_burst: float = 1.0
     feature_unit: float = 1.0
+    feature_weights: tuple = ()
     friction: float = 0.5
     settle_time: float = 1.0
     feature: str = ""
@@ -127,6 +132,9 @@ class SceneConfig:
                 f"unknown scene override(s) {sorted(unknown)} for scene {self.name!r}; "
                 f"valid keys: {[f.name for f in dataclasses.fields(self)]}"
             )
+        if "feature_weights" in overrides:  # a config's list: keep the config hashable
+            w = overrides["feature_weights"]
+            overrides["feature_weights"] = tuple(float(v) for v in (w if isinstance(w, (list, tuple)) else [w]))
         return dataclasses.replace(self, **overrides)
 
     @property

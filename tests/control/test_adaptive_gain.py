@@ -75,3 +75,35 @@ def test_warmup_and_cut_commands_do_not_feed_the_estimate():
     # warm-up moves are random, not what the model asked: prog_den stays 0 until control starts
     _, boost, s = _run(0.5, 5, gain_adapt=0.2, warmup_steps=5)
     assert float(s.prog_den) == 0.0 and np.all(boost == 1.0)
+
+
+def test_a_per_feature_dx_scale_is_the_scalar_one_on_weighted_features():
+    # Weights w on the controller's normalisation (dx_scale / w per feature) must act exactly as
+    # the scalar dx_scale on the features times w: same pairs, queries, adaptive gain, commands.
+    from fogpr_jax import gp
+
+    rng = np.random.default_rng(3)
+    jac = jnp.asarray(np.eye(DX) * 2.0 + 0.3 * rng.normal(size=(DX, DX)))
+    w = jnp.asarray([1.0, 1.0, 1.0, 10.0, 2.0, 0.5])
+    goal = jnp.asarray([0.05, 0.0, -0.02, 0.01, 0.03, 0.0])
+    model = gp.fogpr(max_capacity=40, dim_x=DX, dim_y=DX)
+    c = servo(model, 2, mirror=True)
+
+    def run(dx_scale, weigh):
+        p = ServoParams(gp.GPParams(capacity=40, sigma_n=0.1),
+                        ControlParams(eta=0.3, dx_scale=dx_scale, dp_scale=DPS, gain_adapt=0.2, warmup_steps=3,
+                                      explore_scale=1e-3, min_learn_step=2e-3))
+
+        def body(carry, key):
+            s, x = carry
+            s, dp = c.step(s, p, x * weigh, goal * weigh, key)
+            return (s, x + jac @ dp), (dp, s.boost)
+
+        _, out = jax.lax.scan(body, (c.init(p), jnp.zeros(DX)), jax.random.split(jax.random.key(1), 40))
+        return out
+
+    dp_w, boost_w = run(DXS / w, jnp.ones(DX))
+    dp_s, boost_s = run(DXS, w)
+    assert float(jnp.max(jnp.abs(dp_w))) > 1e-3 and float(jnp.max(boost_w)) > 1.0  # it moved and boosted
+    np.testing.assert_allclose(dp_w, dp_s, atol=1e-10)
+    np.testing.assert_allclose(boost_w, boost_s, rtol=1e-9)
