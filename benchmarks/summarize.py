@@ -134,7 +134,8 @@ def physics(name="physics_success"):
             rc = r["rescues"]
             conv = "—" if r["steps_to_converge_median"] is None else f"{r['steps_to_converge_median']:.0f}"
             resc.append((task, k, c, conv, rc["n_invalid"], rc["n_nonfinite"], rc["n_query_clipped"],
-                         rc["n_gated"], rc["n_saturated"], rc["gp_guard"] + rc["gp_skipped"], rc["sim_failed"]))
+                         rc["n_gated"], rc["n_saturated"], rc["gp_guard"] + rc["gp_skipped"], rc["sim_failed"],
+                         rc.get("n_floored", "—")))
     return "\n".join([
         f"**Closed-loop success** ({name}.json), seeds {m['seeds']} ({seen}), "
         f"{m['steps']} steps, k/n (median final/initial error); noisy = 1 mm noise + 10 % dropout in "
@@ -142,7 +143,7 @@ def physics(name="physics_success"):
         _table(head, rows), "",
         "**Rescues** summed over the seeds (median steps to converge over successes)",
         _table(["task", "method", "cond", "conv", "invalid", "non-finite", "query clipped", "gated",
-                "saturated", "GP guard+skip", "failed worlds"], resc)])
+                "saturated", "GP guard+skip", "failed worlds", "floored"], resc)])
 
 
 if __name__ == "__main__":

@@ -66,6 +66,8 @@ METRICS: dict[str, tuple[str, str]] = {
                           "good (the rollout's length if never)"),
     "effort": ("m", "sum over steps of the commanded gripper displacement norm"),
     "sim_failed": ("fraction of rollouts", "the physics became non-finite and was frozen"),
+    "n_floored": ("steps per rollout", "commands stopped at the scene's floor (a gripper would "
+                  "have gone into the table)"),
     "gp_guard": ("count per rollout", "numerical recoveries in the model (pivot/Schur guards)"),
     "gp_skipped": ("count per rollout", "observations the model skipped (non-finite input)"),
     "lost_frac": ("fraction of points", "feedback points the sensor lost, mean over steps"),

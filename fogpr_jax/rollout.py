@@ -57,6 +57,8 @@ class Metrics(NamedTuple):
       steps_to_converge: steps until the error entered ``tol`` for good (``n_steps`` if never).
       effort: sum over steps of the commanded gripper displacement norm (metres).
       sim_failed: the scene became non-finite and was frozen.
+      n_floored: steps on which a command was stopped at the scene's floor (a gripper would
+        have gone into the table; 0 for scenes without one).
       gp_guard: numerical recoveries in the model (pivot/Schur guards).
       gp_skipped: observations the model skipped (non-finite input).
       lost_frac: mean fraction of feedback points the sensor lost over the episode.
@@ -82,6 +84,7 @@ class Metrics(NamedTuple):
     steps_to_converge: jax.Array
     effort: jax.Array
     sim_failed: jax.Array
+    n_floored: jax.Array
     gp_guard: jax.Array
     gp_skipped: jax.Array
     lost_frac: jax.Array
@@ -295,6 +298,7 @@ def make_rollout(
             steps_to_converge=(carry.last_bad + 1).astype(jnp.int32),
             effort=carry.effort,
             sim_failed=carry.env.failed,
+            n_floored=jnp.asarray(getattr(carry.env, "n_floored", 0), jnp.int32),
             gp_guard=jnp.asarray(ms.n_guard, jnp.int32),
             gp_skipped=jnp.asarray(ms.n_skipped, jnp.int32),
             lost_frac=carry.lost / n_steps,

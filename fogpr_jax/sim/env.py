@@ -23,7 +23,7 @@ success tolerance on the feature error), ``control_dt``, ``max_step``. Numbers a
 :class:`EnvParams`.
 
 Gripper model: with ``robot=False`` the grippers are free mocap bodies and ``dp`` is clipped to
-``max_step`` per gripper. With ``robot=True`` ``dp`` goes through the YuMi's differential IK
+``max_step`` per gripper and stopped at ``gripper_floor`` (the table). With ``robot=True`` ``dp`` goes through the YuMi's differential IK
 (``ik.step``) and the *reached* TCP positions become the grippers' mocap targets, so the robot
 decides reachability and joint limits; ``state.q`` holds the 14 joint angles (length 0 without
 the robot).
@@ -115,6 +115,8 @@ class EnvState(NamedTuple):
       goal_points: (n_feedback, 3) reachable goal positions of the feedback points.
       t: () int32 control-step counter.
       failed: () bool, the world went non-finite / unstable and is frozen.
+      n_floored: () int32, steps on which a command was cut at the scene's ``gripper_floor``
+        (a gripper would have gone into the table).
     """
 
     physics: jax.Array
@@ -123,6 +125,7 @@ class EnvState(NamedTuple):
     goal_points: jax.Array
     t: jax.Array
     failed: jax.Array
+    n_floored: jax.Array
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -253,7 +256,8 @@ class Env:
           state: current :class:`EnvState`.
           params: :class:`EnvParams`.
           dp: (n_grippers, 3) desired gripper displacement [m]; each row is clipped to
-            ``max_step`` (and, with the robot, to what the IK reaches).
+            ``max_step``, its height kept above the scene's ``gripper_floor`` (counted in
+            ``n_floored``) and, with the robot, cut to what the IK reaches.
           model: optional MJX-Warp model to step instead of ``env.mjx_model``; C ignores it.
         Returns:
           the next state; a failed world stays frozen.
@@ -264,6 +268,12 @@ class Env:
         dp = dp.astype(self.dtype)
         n = jnp.linalg.norm(dp, axis=-1, keepdims=True)
         dp = dp * jnp.minimum(1.0, self.max_step / jnp.maximum(n, 1e-12))
+        floored = jnp.zeros((), bool)
+        if self.config.gripper_floor is not None:
+            # The table stops a gripper: no lower than the floor (the rest of the move stands).
+            lowest = jnp.asarray(self.config.gripper_floor, self.dtype) - state.grippers[:, 2]
+            floored = jnp.any(dp[:, 2] < lowest)
+            dp = dp.at[:, 2].set(jnp.maximum(dp[:, 2], lowest))
         q = state.q
         if self.robot is not None:
             q, target = self.robot.step(q, state.grippers, dp)
@@ -279,6 +289,7 @@ class Env:
             goal_points=state.goal_points,
             t=state.t + 1,
             failed=~ok,
+            n_floored=state.n_floored + floored.astype(jnp.int32),
         )
 
     def points(self, state: EnvState) -> jax.Array:
@@ -340,6 +351,7 @@ class Env:
             goal_points=jnp.zeros((self.n_feedback, 3), self.dtype),
             t=jnp.zeros((), jnp.int32),
             failed=jnp.zeros((), bool),
+            n_floored=jnp.zeros((), jnp.int32),
         )
         return s._replace(goal_points=self.points(s)[jnp.asarray(self.feedback_idx)])
 

@@ -81,6 +81,9 @@ class SceneConfig:
         tolerance on its feature error. Both default to the scene's entry in
         :data:`fogpr_jax.sim.registry.SCENES`.
       friction: flex sliding friction (towel on the table).
+      gripper_floor: lowest height [m] a gripper is taken to (the table's top is z = 0 in every
+        scene and a robot cannot pass through it); a command that would take a gripper lower
+        stops it there (``EnvState.n_floored`` counts those steps). ``None``: no floor.
       settle_time: seconds of physics (grippers still) that give the reset state.
       drag: air drag per unit mass [1/s]: each flex vertex of mass m_i feels f = -drag·m_i·v
         (written into its slide joints' ``dof_damping``, a model field, so the C and Warp
@@ -119,6 +122,7 @@ class SceneConfig:
     feature_unit: float = 1.0
     feature_weights: tuple = ()
     friction: float = 0.5
+    gripper_floor: float | None = 0.005
     settle_time: float = 1.0
     feature: str = ""
     success_tol: float = registry.METRIC_TOL

@@ -328,3 +328,26 @@ def test_true_feedback_is_the_noise_free_observation(small_c_envs):
     np.testing.assert_array_equal(env.true_feedback(s, p), env.observe(s, p, jax.random.key(0)).feedback)
     noisy = env.observe(s, p._replace(noise_std=jnp.asarray(0.01)), jax.random.key(0)).feedback
     assert float(jnp.max(jnp.abs(noisy - env.true_feedback(s)))) > 1e-3
+
+
+def test_the_table_stops_a_gripper_at_the_floor_and_the_steps_are_counted(small_c_envs, small):
+    env = small_c_envs["towel_folding"]  # the towel lies on the table, grippers at its height
+    floor = env.config.gripper_floor
+    s = env.initial_state()
+    assert floor is not None and bool(jnp.all(s.grippers[:, 2] > floor))
+    step = jax.jit(lambda s, a: env.step(s, env.default_params(), a))
+    down = jnp.asarray([[0.003, 0.0, -0.004], [0.0, 0.0, 0.001]])
+    z0, x0 = s.grippers[:, 2], s.grippers[0, 0]
+    n_cut = 0
+    for _ in range(4):
+        n_cut += int(bool(s.grippers[0, 2] - 0.004 < floor))
+        s = step(s, down)
+    np.testing.assert_allclose(s.grippers[0, 2], floor, atol=1e-12)  # held at the floor
+    np.testing.assert_allclose(s.grippers[0, 0], x0 + 4 * 0.003, atol=1e-12)  # the rest of the move stands
+    np.testing.assert_allclose(s.grippers[1, 2], z0[1] + 4 * 0.001, atol=1e-12)  # the other is free
+    assert int(s.n_floored) == n_cut >= 3
+    free = sim.load("towel_folding", backend="c", gripper_floor=None, **small("towel_folding"))
+    s = free.initial_state()
+    for _ in range(4):
+        s = free.step(s, free.default_params(), down)
+    assert float(s.grippers[0, 2]) < floor and int(s.n_floored) == 0
