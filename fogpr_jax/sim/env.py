@@ -23,10 +23,10 @@ success tolerance on the feature error), ``control_dt``, ``max_step``. Numbers a
 :class:`EnvParams`.
 
 Gripper model: with ``robot=False`` the grippers are free mocap bodies and ``dp`` is clipped to
-``max_step`` per gripper and stopped at ``gripper_floor`` (the table). With ``robot=True`` ``dp`` goes through the YuMi's differential IK
-(``ik.step``) and the *reached* TCP positions become the grippers' mocap targets, so the robot
-decides reachability and joint limits; ``state.q`` holds the 14 joint angles (length 0 without
-the robot).
+``max_step`` per gripper and stopped at ``gripper_floor`` (the table). With ``robot=True`` ``dp``
+goes through the YuMi's differential IK (``ik.step``) and the *reached* TCP positions become the
+grippers' mocap targets, so the robot decides reachability and joint limits; ``state.q`` holds
+the 14 joint angles (length 0 without the robot).
 
 Precision: the physics vector has JAX's default float dtype at ``load`` time (float64 with
 ``jax_enable_x64``, else float32); MJX-Warp computes in float32 and is cast at its boundary.
@@ -183,7 +183,7 @@ class Env:
 
     @property
     def feature_weights(self) -> tuple:
-        return tuple(self.config.feature_weights)
+        return self.config.feature_weights
 
     @property
     def control_dt(self) -> float:

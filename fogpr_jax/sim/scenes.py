@@ -129,6 +129,12 @@ class SceneConfig:
     solref_grasp: float = 0.01
     drag: float = 0.0
 
+    def __post_init__(self):
+        # A config's list (or one number): a tuple of floats keeps the config hashable.
+        w = self.feature_weights
+        object.__setattr__(self, "feature_weights",
+                           tuple(float(v) for v in (w if isinstance(w, (list, tuple)) else [w])))
+
     def replace(self, **overrides: Any) -> "SceneConfig":
         unknown = set(overrides) - {f.name for f in dataclasses.fields(self)}
         if unknown:
@@ -136,9 +142,6 @@ class SceneConfig:
                 f"unknown scene override(s) {sorted(unknown)} for scene {self.name!r}; "
                 f"valid keys: {[f.name for f in dataclasses.fields(self)]}"
             )
-        if "feature_weights" in overrides:  # a config's list: keep the config hashable
-            w = overrides["feature_weights"]
-            overrides["feature_weights"] = tuple(float(v) for v in (w if isinstance(w, (list, tuple)) else [w]))
         return dataclasses.replace(self, **overrides)
 
     @property
