@@ -5,7 +5,9 @@ floats in the params on every call, for ~50 argument and result leaves, and for 
 model state (FO-GPR's A⁻¹ is 720 KB at M = 300) unless it is donated; inside a ``lax.scan``
 none of this happens. :class:`RobotLoop` gives the per-call path the scan's costs: params are
 checked and converted once (fixed dtypes, :func:`fogpr_jax.gp.fast.device_params`), state and
-params travel as a few packed buffers (:class:`fogpr_jax.gp.fast.Packer`), the state is donated
+params travel as a few packed buffers (:class:`fogpr_jax.gp.fast.Packer` with ``words=True``:
+the large leaves, and one float64 buffer for the rest; of the layouts measured it is the one
+whose compiled step XLA's CPU runtime splits across threads least), the state is donated
 (updated in place), the PRNG key lives in the state (no ``jax.random.split`` call per frame),
 and the model is specialised to the params (FO-GPR without its adaptation branch when
 ``hyper_every == 0``)::
@@ -141,7 +143,7 @@ class _Compiled:
     def pack(self, state) -> Packed:
         """A packed copy of ``state`` (the packer is fixed by the first state packed)."""
         if self.state_packer is None:
-            self.state_packer = Packer(state, self.big)
+            self.state_packer = Packer(state, self.big, words=True)
         return _fresh(self.state_packer.pack(state))
 
     def fn(self, params: FastParams, flags: tuple, body):
@@ -179,7 +181,7 @@ class RobotLoop:
             raise TypeError(f"params must be a control.ServoParams, got {type(params).__name__}")
         variant = self._c.variant(params.gp)
         tree = device_params(params, self._dtype)
-        packer = Packer(tree, self._c.big)
+        packer = Packer(tree, self._c.big, words=True)
         return FastParams(jax.block_until_ready(packer.pack(tree)), variant, packer)
 
     def init(self, params: FastParams, key) -> Packed:
@@ -258,7 +260,7 @@ class RobotCycle:
             raise TypeError(f"tracker must be a features.TrackerParams, got {type(tracker).__name__}")
         variant = self._c.variant(params.gp)
         tree = CycleParams(device_params(params, self._float), device_params(tracker, self.dtype))
-        packer = Packer(tree, self._c.big)
+        packer = Packer(tree, self._c.big, words=True)
         return FastParams(jax.block_until_ready(packer.pack(tree)), variant, packer)
 
     def _fresh_state(self, params: CycleParams, key) -> CycleState:

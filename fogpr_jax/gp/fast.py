@@ -8,7 +8,15 @@ state is donated, for a fresh copy of the state (FO-GPR's A⁻¹ is 720 KB at M 
 
 - :class:`Packer` stores a pytree as a few device buffers: leaves of at least ``big`` elements
   stay their own buffer (updated in place when the call donates them), the other leaves are
-  concatenated per dtype into one flat buffer. FO-GPR's 16 state leaves become 3-4 buffers.
+  concatenated per dtype into one flat buffer (FO-GPR's 16 state leaves become 6 buffers), or
+  with ``words=True`` all into one float64 buffer (converted exactly: bools, int32 and float32
+  are float64 values; 4 buffers). Which layout is faster depends on the compiled graph, not
+  only on the buffer count (~1 µs of dispatch per buffer a call donates and returns): XLA's
+  CPU runtime hands a call's kernels to its intra-op thread whenever more than 8 are ready at
+  once, and on one core each hand-off costs ~10-20 µs of context switches (none inside a
+  ``lax.scan``, whose iterations stay on one thread). On this project's CPU the controller step
+  (:mod:`fogpr_jax.control.loop`) hands off least with ``words=True``, FO-GPR's fused
+  update + predict (:func:`fast`) with the per-dtype buffers (``benchmarks/bench_controller.py``).
 - :func:`device_params` converts a params pytree of NamedTuples once, with fixed dtypes (a
   field whose default is an ``int`` becomes int32, a ``float`` the model's float dtype), so a
   later call never sees a weakly typed or re-typed number; :class:`FastParams` holds them packed.
@@ -39,10 +47,26 @@ __all__ = ["Packed", "Packer", "FastParams", "FastModel", "device_params", "comp
 
 class Packed(NamedTuple):
     """A pytree stored as ``big`` (its large leaves, one buffer each) and ``small`` (the other
-    leaves concatenated, one flat buffer per dtype)."""
+    leaves concatenated, one flat buffer per dtype; with ``Packer(words=True)`` one float64
+    buffer for every dtype it holds exactly, and one per other dtype)."""
 
     big: tuple
     small: tuple
+
+
+def _in_words(dtype) -> bool:
+    """Whether float64 holds every value of ``dtype`` exactly (bool, ints and floats up to 32
+    bits, float64 itself); needs x64 (without it, each dtype keeps its own buffer)."""
+    dtype = np.dtype(dtype)
+    if not jax.config.read("jax_enable_x64"):
+        return False
+    return dtype == np.bool_ or (dtype.kind in "iuf" and dtype.itemsize <= 4) or dtype == np.float64
+
+
+def _from_words(w, dtype, shape):
+    """The leaf held as float64 values ``w`` (exact inverse of ``astype(float64)``)."""
+    dtype = np.dtype(dtype)
+    return ((w != 0) if dtype == np.bool_ else w.astype(dtype)).reshape(shape)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +75,8 @@ class _Leaf:
     dtype: Any
     group: int  # index into Packed.big (big leaf) or Packed.small (small leaf)
     big: bool
-    offset: int = 0
+    offset: int = 0  # in its group's buffer
+    words: bool = False  # held in the float64 word buffer (converted), not in its dtype's
 
     @property
     def size(self) -> int:
@@ -66,12 +91,15 @@ class Packer:
         ``jax.ShapeDtypeStruct`` leaves work).
       big: leaves with at least this many elements keep their own buffer. PRNG key arrays
         (typed keys) always do.
+      words: hold the other leaves in one float64 buffer where float64 holds their values
+        exactly (see the module docstring), instead of one buffer per dtype.
     """
 
-    def __init__(self, example, big: int = 1024):
+    def __init__(self, example, big: int = 1024, words: bool = False):
         leaves, self.treedef = jax.tree_util.tree_flatten(example)
         self.leaves: list[_Leaf] = []
-        small_dtypes: list = []
+        groups: list = []  # names: a dtype's, or "words" for the float64 word buffer
+        dtypes: list = []
         sizes: dict = {}
         n_big = 0
         for leaf in leaves:
@@ -82,13 +110,16 @@ class Packer:
                 self.leaves.append(_Leaf(shape, dtype, n_big, True))
                 n_big += 1
                 continue
-            if dtype not in small_dtypes:
-                small_dtypes.append(dtype)
-                sizes[dtype] = 0
-            leaf_info = _Leaf(shape, dtype, small_dtypes.index(dtype), False, sizes[dtype])
-            sizes[dtype] += leaf_info.size
+            in_words = words and _in_words(dtype)
+            name = "words" if in_words else str(np.dtype(dtype))
+            if name not in groups:
+                groups.append(name)
+                dtypes.append(jnp.dtype(jnp.float64) if in_words else dtype)
+                sizes[name] = 0
+            leaf_info = _Leaf(shape, dtype, groups.index(name), False, sizes[name], in_words)
+            sizes[name] += leaf_info.size
             self.leaves.append(leaf_info)
-        self.small_dtypes = tuple(small_dtypes)
+        self.small_dtypes = tuple(dtypes)
 
     def pack(self, tree) -> Packed:
         """``tree`` (same structure as the example) as a :class:`Packed`; jittable."""
@@ -102,7 +133,7 @@ class Packer:
             if info.big:
                 big[info.group] = a
             else:
-                small[info.group].append(jnp.ravel(a))
+                small[info.group].append(jnp.ravel(a).astype(jnp.float64) if info.words else jnp.ravel(a))
         flat = tuple(jnp.concatenate(parts) if parts else jnp.zeros((0,), dt)
                      for parts, dt in zip(small, self.small_dtypes))
         return Packed(tuple(big), flat)
@@ -113,9 +144,9 @@ class Packer:
         for info in self.leaves:
             if info.big:
                 out.append(packed.big[info.group])
-            else:
-                buf = packed.small[info.group]
-                out.append(jax.lax.slice(buf, (info.offset,), (info.offset + info.size,)).reshape(info.shape))
+                continue
+            part = jax.lax.slice(packed.small[info.group], (info.offset,), (info.offset + info.size,))
+            out.append(_from_words(part, info.dtype, info.shape) if info.words else part.reshape(info.shape))
         return jax.tree_util.tree_unflatten(self.treedef, out)
 
 

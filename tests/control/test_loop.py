@@ -202,17 +202,66 @@ def test_fast_model_calls_equal_the_model_calls(rng):
 
 
 def test_packer_round_trips_every_leaf_and_device_params_fixes_dtypes():
-    tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": jnp.zeros((2000,)), "c": jnp.array([1, 2], jnp.int32),
-            "d": jnp.array(True), "e": jnp.zeros((3, 0)), "k": jax.random.key(0)}
-    pk = Packer(tree, big=1024)
-    packed = pk.pack(tree)
-    assert len(packed.big) == 2 and len(packed.small) == 3  # b and the typed key; f64, i32, bool
-    back = pk.unpack(packed)
-    for name in ("a", "b", "c", "d", "e"):
-        np.testing.assert_array_equal(np.asarray(back[name]), np.asarray(tree[name]))
-        assert back[name].dtype == tree[name].dtype and back[name].shape == tree[name].shape
+    tree = {"a": jnp.array([[0.0, -0.0, jnp.nan], [jnp.inf, 1e-310, -2.5]]), "b": jnp.zeros((2000,)),
+            "c": jnp.array([1, -2], jnp.int32), "d": jnp.array(True), "e": jnp.zeros((3, 0)),
+            "f": jnp.array([1.5, -jnp.inf], jnp.float32), "g": jnp.array([-3, 7], jnp.int8),
+            "h": jnp.array([0.1, -65504.0], jnp.float16), "i": jnp.array([[True, False]]),
+            "j": jnp.array([2**40 + 3, -1], jnp.int64), "u": jnp.array([2**32 - 1], jnp.uint32),
+            "z": jnp.array([1 + 2j]), "k": jax.random.key(0)}
+    for words, n_small in ((False, 9), (True, 3)):
+        pk = Packer(tree, big=1024, words=words)
+        packed = pk.pack(tree)
+        # b and the typed key keep their buffers; the rest one buffer per dtype, or one float64
+        # buffer for every dtype float64 holds exactly (int64 and complex keep their own)
+        assert len(packed.big) == 2 and len(packed.small) == n_small
+        assert not words or packed.small[0].dtype == jnp.float64
+        back = jax.jit(pk.unpack)(jax.jit(pk.pack)(tree))
+        for name in "abcdefghijuz":
+            a, b = np.asarray(tree[name]), np.asarray(back[name])
+            assert back[name].dtype == tree[name].dtype and back[name].shape == tree[name].shape
+            assert a.tobytes() == b.tobytes(), name  # bit for bit (-0.0, NaN, subnormals, -65504)
     p = device_params(control.ServoParams(gp.GPParams(sigma_rbf=1, capacity=30.0)), jnp.float64)
     assert p.gp.sigma_rbf.dtype == jnp.float64 and not p.gp.sigma_rbf.weak_type
     assert p.gp.capacity.dtype == jnp.int32 and p.ctrl.warmup_steps.dtype == jnp.int32
     with pytest.raises(ValueError, match="GPParams.capacity must be an integer"):
         device_params(gp.GPParams(capacity=2.5))
+
+
+def _big_copies(compiled_text, shape):
+    """HLO ``copy`` instructions whose result has ``shape`` (e.g. "f64[40,40]")."""
+    return [line for line in compiled_text.splitlines() if f"= {shape}" in line and " copy(" in line]
+
+
+def test_a_compiled_step_updates_a_inv_in_place_and_keeps_the_small_leaves_in_one_buffer(rng):
+    # The per-call cost is mostly buffers: a copy of A_inv (M x M) per call, or one more buffer
+    # per dtype, would show here before it shows in a benchmark.
+    M = 40
+    model = gp.fogpr(max_capacity=M, dim_x=DX, dim_y=DY)
+    ctrl = control.servo(model, 2)
+    params = control.ServoParams(gp.GPParams(capacity=M, sigma_n=1e-2), control.ControlParams())
+    loop = control.robot_loop(ctrl, big=M * DX)  # X, Y and A_inv their own buffers (at M = 300 by default)
+    p = loop.params(params)
+    state = loop.init(p, jax.random.PRNGKey(0))
+    assert [b.shape for b in state.big] == [(M, DX), (M, DY), (M, M)]
+    assert len(state.small) == 1 and state.small[0].dtype == jnp.float64  # bool, int32, f64, key data
+    assert len(p.arrays.small) == 1
+    xs = walk(rng, M + 5)
+    for x in xs[:M + 3]:  # a full buffer: replacements
+        state, dp = loop.step(state, p, x, xs[-1])
+    a_inv = state.big[2]
+    ptr = a_inv.unsafe_buffer_pointer()
+    new, dp = loop.step(state, p, xs[-2], xs[-1])
+    assert a_inv.is_deleted() and new.big[2].unsafe_buffer_pointer() == ptr  # donated, reused
+    text = loop._c.fn(p, (False, False), None).lower(new, p.arrays, xs[-1], xs[-1]).compile().as_text()
+    assert "input_output_alias" in text and not _big_copies(text, f"f64[{M},{M}]")
+
+    fm = gp.fast(model, big=M * DX)
+    fp = fm.params(params.gp)
+    s = fm.init(fp)
+    for t in range(M + 3):
+        s, _ = fm.update_predict(s, fp, xs[t + 1] - xs[t], 0.01 * xs[t, :DY], xs[t])
+    ptr = s.big[2].unsafe_buffer_pointer()
+    s2, _ = fm.update_predict(s, fp, xs[1] - xs[0], xs[0, :DY], xs[0])
+    assert s.big[2].is_deleted() and s2.big[2].unsafe_buffer_pointer() == ptr
+    text = fm._fn("update_predict", fp).lower(s2, fp.arrays, xs[0], xs[0, :DY], xs[0]).compile().as_text()
+    assert not _big_copies(text, f"f64[{M},{M}]") and len(s2.small) == 3  # bool, f64, int32
