@@ -5,9 +5,8 @@ floats in the params on every call, for ~50 argument and result leaves, and for 
 model state (FO-GPR's A⁻¹ is 720 KB at M = 300) unless it is donated; inside a ``lax.scan``
 none of this happens. :class:`RobotLoop` gives the per-call path the scan's costs: params are
 checked and converted once (fixed dtypes, :func:`fogpr_jax.gp.fast.device_params`), state and
-params travel as a few packed buffers (:class:`fogpr_jax.gp.fast.Packer` with ``words=True``:
-the large leaves, and one float64 buffer for the rest; of the layouts measured it is the one
-whose compiled step XLA's CPU runtime splits across threads least), the state is donated
+params travel as a few packed buffers (:class:`fogpr_jax.gp.fast.Packer`; by default
+``words=True``: the large leaves, and one float64 buffer for the rest), the state is donated
 (updated in place), the PRNG key lives in the state (no ``jax.random.split`` call per frame),
 and the model is specialised to the params (FO-GPR without its adaptation branch when
 ``hyper_every == 0``)::
@@ -119,8 +118,8 @@ def cycle_step(ctrl: Controller, spec, state: CycleState, params: CycleParams, p
 class _Compiled:
     """Executables of one step function, per params variant and call signature."""
 
-    def __init__(self, ctrl: Controller, big: int):
-        self.ctrl, self.big = ctrl, big
+    def __init__(self, ctrl: Controller, big: int, words: bool):
+        self.ctrl, self.big, self.words = ctrl, big, words
         self.state_packer: Packer | None = None
         self.fns: dict = {}
         self.ctrls: dict = {}
@@ -143,7 +142,7 @@ class _Compiled:
     def pack(self, state) -> Packed:
         """A packed copy of ``state`` (the packer is fixed by the first state packed)."""
         if self.state_packer is None:
-            self.state_packer = Packer(state, self.big, words=True)
+            self.state_packer = Packer(state, self.big, self.words)
         return _fresh(self.state_packer.pack(state))
 
     def fn(self, params: FastParams, flags: tuple, body):
@@ -166,10 +165,17 @@ class RobotLoop:
       ctrl: a :class:`~fogpr_jax.control.servo.Controller` (``control.servo(model, ...)``).
       big: state leaves with at least this many elements keep their own buffer (updated in
         place); smaller ones are packed together.
+      words: pack the smaller leaves (state and params) into one float64 buffer (exact), not
+        one per dtype. Per call, XLA's CPU runtime hands the step's kernels to its intra-op
+        thread whenever more than 8 are ready at once (~10-20 µs each on one core; never
+        inside a scan), and the layout changes how often: in the same rounds on this project's
+        CPU, ``True`` took 0.80-0.98x the time of ``False`` for FO-GPR at d = 6 (0.90x rank2,
+        ~0.95x at d = 135, 0.90-0.96x for the cycle) and 0.85x for the linear model at
+        d = 135, but 1.5x for the linear model at d = 6 (31 -> 53 µs). Measure your own.
     """
 
-    def __init__(self, ctrl: Controller, big: int = 1024):
-        self._c = _Compiled(ctrl, big)
+    def __init__(self, ctrl: Controller, big: int = 1024, words: bool = True):
+        self._c = _Compiled(ctrl, big, words)
         self.ctrl = ctrl
         self._dtype = getattr(ctrl.model, "dtype", None) or jnp.float64
 
@@ -181,7 +187,7 @@ class RobotLoop:
             raise TypeError(f"params must be a control.ServoParams, got {type(params).__name__}")
         variant = self._c.variant(params.gp)
         tree = device_params(params, self._dtype)
-        packer = Packer(tree, self._c.big, words=True)
+        packer = Packer(tree, self._c.big, self._c.words)
         return FastParams(jax.block_until_ready(packer.pack(tree)), variant, packer)
 
     def init(self, params: FastParams, key) -> Packed:
@@ -234,11 +240,11 @@ class RobotCycle:
       tracker: run the tracker (default); False feeds the observed points to the features.
       dtype: float dtype of the tracker and features (default: the model's, float64);
         float32 is faster for large N, and the features are cast to the controller's dtype.
-      big: as :class:`RobotLoop`.
+      big, words: as :class:`RobotLoop`.
     """
 
     def __init__(self, ctrl: Controller, spec, n_points: int, *, tracker: bool = True, dtype=None,
-                 big: int = 1024):
+                 big: int = 1024, words: bool = True):
         if not isinstance(spec, _specs.FeatureSpec):
             raise TypeError(f"spec must be a features.FeatureSpec, got {type(spec).__name__}")
         if spec.dim != ctrl.dim_x:
@@ -250,7 +256,7 @@ class RobotCycle:
         self.ctrl, self.spec, self.n_points, self.use_tracker = ctrl, spec, n, bool(tracker)
         self._float = getattr(ctrl.model, "dtype", None) or jnp.float64
         self.dtype = jnp.dtype(dtype or self._float)
-        self._c = _Compiled(ctrl, big)
+        self._c = _Compiled(ctrl, big, words)
 
     def params(self, params: ServoParams, tracker: TrackerParams = TrackerParams()) -> FastParams:
         """Check and convert once, as :meth:`RobotLoop.params` (tracker floats in ``dtype``)."""
@@ -260,7 +266,7 @@ class RobotCycle:
             raise TypeError(f"tracker must be a features.TrackerParams, got {type(tracker).__name__}")
         variant = self._c.variant(params.gp)
         tree = CycleParams(device_params(params, self._float), device_params(tracker, self.dtype))
-        packer = Packer(tree, self._c.big, words=True)
+        packer = Packer(tree, self._c.big, self._c.words)
         return FastParams(jax.block_until_ready(packer.pack(tree)), variant, packer)
 
     def _fresh_state(self, params: CycleParams, key) -> CycleState:
@@ -300,9 +306,9 @@ class RobotCycle:
         return body
 
 
-def robot_loop(ctrl: Controller, big: int = 1024) -> RobotLoop:
+def robot_loop(ctrl: Controller, big: int = 1024, words: bool = True) -> RobotLoop:
     """:class:`RobotLoop` of ``ctrl``."""
-    return RobotLoop(ctrl, big)
+    return RobotLoop(ctrl, big, words)
 
 
 def robot_cycle(ctrl: Controller, spec, n_points: int, **kwargs) -> RobotCycle:

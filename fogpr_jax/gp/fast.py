@@ -14,9 +14,9 @@ state is donated, for a fresh copy of the state (FO-GPR's A⁻¹ is 720 KB at M 
   only on the buffer count (~1 µs of dispatch per buffer a call donates and returns): XLA's
   CPU runtime hands a call's kernels to its intra-op thread whenever more than 8 are ready at
   once, and on one core each hand-off costs ~10-20 µs of context switches (none inside a
-  ``lax.scan``, whose iterations stay on one thread). On this project's CPU the controller step
-  (:mod:`fogpr_jax.control.loop`) hands off least with ``words=True``, FO-GPR's fused
-  update + predict (:func:`fast`) with the per-dtype buffers (``benchmarks/bench_controller.py``).
+  ``lax.scan``, whose iterations stay on one thread). On this project's CPU FO-GPR's controller
+  step (:mod:`fogpr_jax.control.loop`, the default there) hands off least with ``words=True``,
+  FO-GPR's fused update + predict (:func:`fast`) with the per-dtype buffers (its default).
 - :func:`device_params` converts a params pytree of NamedTuples once, with fixed dtypes (a
   field whose default is an ``int`` becomes int32, a ``float`` the model's float dtype), so a
   later call never sees a weakly typed or re-typed number; :class:`FastParams` holds them packed.

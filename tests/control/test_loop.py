@@ -265,3 +265,21 @@ def test_a_compiled_step_updates_a_inv_in_place_and_keeps_the_small_leaves_in_on
     assert s.big[2].is_deleted() and s2.big[2].unsafe_buffer_pointer() == ptr
     text = fm._fn("update_predict", fp).lower(s2, fp.arrays, xs[0], xs[0, :DY], xs[0]).compile().as_text()
     assert not _big_copies(text, f"f64[{M},{M}]") and len(s2.small) == 3  # bool, f64, int32
+
+
+def test_both_packed_layouts_give_the_same_commands_bit_for_bit(setting, rng):
+    _, ctrl, params = setting
+    xs = walk(rng, 20)
+    out = []
+    for words in (True, False):
+        loop = control.robot_loop(ctrl, words=words)
+        p = loop.params(params)
+        s = loop.init(p, jax.random.PRNGKey(3))
+        dps = []
+        for x in xs:
+            s, dp = loop.step(s, p, x, xs[-1])
+            dps.append(np.asarray(dp))
+        out.append((np.stack(dps), jax.tree_util.tree_leaves(loop.unpack(s))))
+    assert out[0][0].tobytes() == out[1][0].tobytes()
+    for a, b in zip(out[0][1], out[1][1]):
+        assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
