@@ -136,18 +136,36 @@ def physics(name="physics_success"):
             resc.append((task, k, c, conv, rc["n_invalid"], rc["n_nonfinite"], rc["n_query_clipped"],
                          rc["n_gated"], rc["n_saturated"], rc["gp_guard"] + rc["gp_skipped"], rc["sim_failed"],
                          rc.get("n_floored", "—")))
+    cond = ("clean = the camera alone, noisy = the camera + 10 % dropout in bursts of 5 frames"
+            if "sensor" in m else "noisy = 1 mm noise + 10 % dropout in bursts of 5 frames")
     return "\n".join([
         f"**Closed-loop success** ({name}.json), seeds {m['seeds']} ({seen}), "
-        f"{m['steps']} steps, k/n (median final/initial error); noisy = 1 mm noise + 10 % dropout in "
-        f"bursts of 5 frames",
+        f"{m['steps']} steps, k/n (median final/initial error); {cond}",
         _table(head, rows), "",
         "**Rescues** summed over the seeds (median steps to converge over successes)",
         _table(["task", "method", "cond", "conv", "invalid", "non-finite", "query clipped", "gated",
                 "saturated", "GP guard+skip", "failed worlds", "floored"], resc)])
 
 
+def oracle():
+    d = _load("oracle_servo")
+    if not d or not d.get("rows"):
+        return ""
+    m = d["meta"]
+    rows = [(r["task"], f"{r['successes']}/{r['n']}", f"{r['ratio_median']:.3f}", f"{r['final_error_median']:.4f}",
+             f"{r['best_error_median']:.4f}", f"{r['tol']:g}", f"{r['gripper_to_goal_mm_median']:.1f}",
+             r["n_saturated"]) for r in d["rows"]]
+    return "\n".join([
+        f"**Finite-difference Jacobian oracle** (oracle_servo.json: the simulator's local Jacobian, damped "
+        f"least squares, eta {m['eta']}, damping {m['damping']}, noise-free points), seeds {m['seeds']}, "
+        f"{m['steps']} steps",
+        _table(["task", "success", "final/initial", "final error", "best error", "tol", "grippers to goal mm",
+                "speed cuts"], rows)])
+
+
 if __name__ == "__main__":
-    for part in (physics(), physics("physics_success_base"), physics("physics_success_tuning"), gp(),
+    for part in (physics(), physics("physics_success_base"), physics("camera_success_base"),
+                 physics("physics_success_tuning"), oracle(), gp(),
                  features(), controller(), sim()):
         if part:
             print(part, end="\n\n")

@@ -54,5 +54,6 @@ def test_quick_runs_write_to_out_and_full_runs_to_results(harness):
 def test_summarize_prints_every_table_from_the_committed_results():
     out = subprocess.run([sys.executable, str(BENCH / "summarize.py")], capture_output=True, text=True,
                          check=True).stdout
-    for title in ("Closed-loop success", "FO-GPR update + predict", "Features", "Controller step", "Scenes"):
+    for title in ("Closed-loop success", "Finite-difference Jacobian oracle", "FO-GPR update + predict", "Features",
+                  "Controller step", "Scenes"):
         assert title in out
