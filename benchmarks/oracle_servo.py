@@ -15,7 +15,7 @@ seed, same key split), the scene, the YuMi and the tolerance are the task config
 
 Rows: success k/n (error below the tolerance for the last 10 steps), median final/initial
 error, median final error, the median distance of the grippers from where the scripted goal
-motion took them (mm), commands cut by the speed cap; rows are appended to the JSON as each
+motion took them (mm), commands cut by the speed cap, non-finite commands zeroed; rows are appended to the JSON as each
 task finishes.
 """
 
@@ -32,22 +32,14 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _harness import ROOT, out_path, write_json  # noqa: E402
+from bench_physics_success import TASKS, parse_seeds  # noqa: E402
 
 from fogpr_jax import config as config_lib  # noqa: E402
 from fogpr_jax import experiment  # noqa: E402
 from fogpr_jax import features as features_lib  # noqa: E402
 from fogpr_jax.control import oracle  # noqa: E402
 
-TASKS = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable", "towel_folding")
 WINDOW = 10  # success window (steps), as the rollouts'
-
-
-def parse_seeds(text: str) -> list[int]:
-    out = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
-    return out
 
 
 def run_task(task: str, seeds, steps: int, eta: float, eps: float, damping: float, robot):
@@ -84,7 +76,8 @@ def run_task(task: str, seeds, steps: int, eta: float, eps: float, damping: floa
         "final_error_median": float(np.median(err[:, -1])),
         "best_error_median": float(np.median(err.min(axis=1))),
         "gripper_to_goal_mm_median": float(np.median(gd) * 1e3),
-        "n_saturated": int(np.sum(tr.n_saturated)), "sim_failed": int(np.sum(tr.failed)),
+        "n_saturated": int(np.sum(tr.n_saturated)), "n_nonfinite": int(np.sum(tr.n_nonfinite)),
+        "sim_failed": int(np.sum(tr.failed)),
         "final_error": err[:, -1].tolist(), "initial_error": e0.tolist(), "wall_s": wall,
     }
 
@@ -120,13 +113,13 @@ def main(argv=None) -> int:
                     "note": "finite-difference Jacobian of the simulator, damped least squares, noise-free "
                             "points; success = error < tol over the last 10 steps"}, "rows": []}
     print(f"{'task':26s} {'succ':>6s} {'final/init':>10s} {'final':>8s} {'best':>8s} {'tol':>7s} "
-          f"{'grip mm':>8s} {'sat':>5s} {'s':>6s}", flush=True)
+          f"{'grip mm':>8s} {'sat':>5s} {'nonfin':>6s} {'s':>6s}", flush=True)
     for task in tasks:
         print(f"  {task}: {len(seeds)} seeds x {steps} steps ...", flush=True)
         r = run_task(task, seeds, steps, args.eta, args.eps, args.damping, args.robot)
         print(f"{task:26s} {r['successes']:>3d}/{r['n']:<2d} {r['ratio_median']:10.3f} "
               f"{r['final_error_median']:8.4f} {r['best_error_median']:8.4f} {r['tol']:7.3f} "
-              f"{r['gripper_to_goal_mm_median']:8.1f} {r['n_saturated']:5d} {r['wall_s']:6.0f}", flush=True)
+              f"{r['gripper_to_goal_mm_median']:8.1f} {r['n_saturated']:5d} {r['n_nonfinite']:6d} {r['wall_s']:6.0f}", flush=True)
         doc["rows"].append(r)
         out = write_json(out, doc)
     print(f"saved {out}")

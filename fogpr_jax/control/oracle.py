@@ -12,11 +12,11 @@ least-squares step
     J_{:,k} = \frac{x(s, \varepsilon e_k) - x(s, 0)}{\varepsilon}, \qquad
     \delta p = \eta\,(J^T J + \lambda\,\sigma_{max}^2 I)^{-1} J^T (x_d - x(s, 0)),
 
-clipped per gripper to ``max_speed`` (counted in ``n_saturated``), where :math:`x(s, u)` is the
-feature after one control step from state :math:`s` with command :math:`u`,
-:math:`\sigma_{max}^2` the largest eigenvalue of :math:`J^T J` and :math:`\lambda` =
-``damping`` (0: the plain least-squares step). It costs ``dim_y + 2`` physics steps per
-control step, so it is a diagnostic (``benchmarks/oracle_servo.py``), not a controller: a task
+clipped per gripper to ``max_speed`` (counted in ``n_saturated``; a non-finite step is zeroed,
+counted in ``n_nonfinite``), where :math:`x(s, u)` is the feature after one control step from
+state :math:`s` with command :math:`u`, :math:`\sigma_{max}^2` the largest eigenvalue of
+:math:`J^T J` and :math:`\lambda` = ``damping`` (0: the plain least-squares step). It costs
+``dim_y + 2`` physics steps per control step, so it is a diagnostic (``benchmarks/oracle_servo.py``), not a controller: a task
 the oracle does not solve has local minima of the feature error in gripper space (or a goal
 reached only along the scripted path), and no learned model of the same map will do better.
 """
@@ -42,7 +42,7 @@ def fd_jacobian(step: Callable, feat: Callable, state, eps: float, dim_y: int):
       dim_y: command size.
 
     Returns:
-      ``(J (dim_x, dim_y), x0, s0)``: ``x0 = feat(step(state, 0))`` and ``s0`` that state.
+      ``(J (dim_x, dim_y), x0)`` with ``x0 = feat(step(state, 0))``.
     """
     if not eps > 0:
         raise ValueError(f"eps must be > 0 (metres of command per coordinate), got {eps}")
@@ -50,18 +50,22 @@ def fd_jacobian(step: Callable, feat: Callable, state, eps: float, dim_y: int):
     x0 = feat(s0)
     E = jnp.eye(dim_y, dtype=x0.dtype) * eps
     X = jax.vmap(lambda d: feat(step(state, d)))(E)  # (dim_y, dim_x)
-    return (X - x0).T / eps, x0, s0
+    return (X - x0).T / eps, x0
 
 
-def oracle_command(J, r, eta, damping):
-    """Damped least-squares step ``eta (JᵀJ + damping·σ²max·I)⁻¹ Jᵀ r`` (damping 0: lstsq)."""
+def oracle_command(J, r, eta, damping: float):
+    """Damped least-squares step ``eta (JᵀJ + damping·σ²max·I)⁻¹ Jᵀ r`` (damping 0: lstsq).
+
+    ``damping`` is a Python number (it picks the solver when tracing).
+    """
     J, r = jnp.asarray(J), jnp.asarray(r)
-    JtJ = J.T @ J
-    smax = jnp.linalg.eigvalsh(JtJ)[-1]
-    lam = jnp.asarray(damping, J.dtype) * smax
-    damped = jnp.linalg.solve(JtJ + lam * jnp.eye(JtJ.shape[0], dtype=J.dtype), J.T @ r)
-    plain = jnp.linalg.lstsq(J, r)[0]
-    return jnp.asarray(eta, J.dtype) * jnp.where(jnp.asarray(damping) > 0, damped, plain)
+    if damping > 0:
+        JtJ = J.T @ J
+        lam = damping * jnp.linalg.eigvalsh(JtJ)[-1]
+        dp = jnp.linalg.solve(JtJ + lam * jnp.eye(JtJ.shape[0], dtype=J.dtype), J.T @ r)
+    else:
+        dp = jnp.linalg.lstsq(J, r)[0]
+    return jnp.asarray(eta, J.dtype) * dp
 
 
 class OracleTrace(NamedTuple):
@@ -71,7 +75,8 @@ class OracleTrace(NamedTuple):
       e0: feature error at the start.  error: (T,) feature error after each step.
       dp_norm: (T,) norm of the command.  grippers: (T, n_grippers, 3) gripper positions.
       goal_grippers: (n_grippers, 3) where the scripted goal motion took the grippers.
-      n_saturated: commands cut to ``max_speed``.  failed: the scene flagged instability.
+      n_saturated: commands cut to ``max_speed``.  n_nonfinite: non-finite commands, zeroed.
+      failed: the scene flagged instability.
     """
 
     e0: jax.Array
@@ -80,6 +85,7 @@ class OracleTrace(NamedTuple):
     grippers: jax.Array
     goal_grippers: jax.Array
     n_saturated: jax.Array
+    n_nonfinite: jax.Array
     failed: jax.Array
 
 
@@ -112,21 +118,23 @@ def oracle_rollout(env, feat_points: Callable, params, key, n_steps: int, *, eta
         return feat_points(env.true_feedback(s, params))
 
     def body(carry, _):
-        s, n_sat = carry
-        J, x0, _ = fd_jacobian(step, feat, s, eps, dim_y)
+        s, n_sat, n_bad = carry
+        J, x0 = fd_jacobian(step, feat, s, eps, dim_y)
         dp = oracle_command(J, x_goal - x0, eta, damping).reshape(G, 3)
+        finite = jnp.all(jnp.isfinite(dp))
+        dp = jnp.where(finite, dp, 0.0)
         norm = jnp.linalg.norm(dp, axis=-1, keepdims=True)
         cut = jnp.minimum(1.0, max_speed / jnp.maximum(norm, jnp.finfo(dp.dtype).tiny))
-        dp = jnp.where(jnp.isfinite(dp), dp * cut, 0.0)
+        dp = dp * cut
         s = step(s, dp.reshape(-1))
         e = jnp.linalg.norm(feat(s) - x_goal)
-        return (s, n_sat + jnp.any(cut < 1.0)), (e, jnp.linalg.norm(dp), s.grippers)
+        return (s, n_sat + jnp.any(cut < 1.0), n_bad + ~finite), (e, jnp.linalg.norm(dp), s.grippers)
 
     e0 = jnp.linalg.norm(feat(start) - x_goal)
     if hasattr(env, "goal_actions"):
         goal_grippers = start.grippers + jnp.sum(env.goal_actions(key, params), axis=0)
     else:
         goal_grippers = jnp.full_like(start.grippers, jnp.nan)
-    (end, n_sat), (err, dpn, grip) = jax.lax.scan(body, (start, jnp.zeros((), jnp.int32)), None,
-                                                  length=n_steps)
-    return OracleTrace(e0, err, dpn, grip, goal_grippers, n_sat, jnp.asarray(end.failed))
+    zero = jnp.zeros((), jnp.int32)
+    (end, n_sat, n_bad), (err, dpn, grip) = jax.lax.scan(body, (start, zero, zero), None, length=n_steps)
+    return OracleTrace(e0, err, dpn, grip, goal_grippers, n_sat, n_bad, jnp.asarray(end.failed))

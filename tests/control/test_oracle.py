@@ -51,7 +51,7 @@ def scene(rng):
 
 def test_fd_jacobian_of_a_linear_scene_is_its_matrix(scene):
     s = scene.reset(None, None)
-    J, x0, _ = oracle.fd_jacobian(lambda s, dp: scene.step(s, None, dp.reshape(G, 3)),
+    J, x0 = oracle.fd_jacobian(lambda s, dp: scene.step(s, None, dp.reshape(G, 3)),
                                   lambda s: scene.true_feedback(s).reshape(-1), s, 1e-3, 3 * G)
     np.testing.assert_allclose(J, scene.A, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(x0, np.zeros(3 * NF), atol=0)
