@@ -56,7 +56,8 @@ def build_rollout(structural: Mapping[str, Any]):
 
     env = build_env(structural)
     dim_x = features.make_spec(env.feature, **dict(env.feature_kwargs)).dim
-    model = build_model(structural, dim_x, 3 * env.n_grippers)
+    state_input = bool(structural.get("controller", {}).get("state_input", False))
+    model = build_model(structural, 2 * dim_x if state_input else dim_x, 3 * env.n_grippers)
     metrics = structural.get("metrics", {})
     out = structural.get("output", {})
     tol = metrics.get("tol")
@@ -70,6 +71,7 @@ def build_rollout(structural: Mapping[str, Any]):
         success_window=min(int(metrics.get("success_window", 10)), steps),
         sample=bool(structural.get("controller", {}).get("sample", True)),
         mirror=bool(structural.get("controller", {}).get("mirror", False)),
+        state_input=state_input,
     )
     return env, model, ro
 

@@ -150,6 +150,7 @@ def make_rollout(
     success_window: int = 10,
     sample: bool = True,
     mirror: bool = False,
+    state_input: bool = False,
     gp_params=None,
 ) -> Rollout:
     """Build the rollout of ``model``'s controller on ``env``.
@@ -166,6 +167,8 @@ def make_rollout(
       success_window: steps at the end the error must stay below ``tol``.
       sample: sample the command (exploration) or use the predictive mean.
       mirror: also learn each move's mirror (see ``fogpr_jax.control.servo``).
+      state_input: the model sees the state beside the feature change (``model.dim_x`` is
+        then twice the feature size; see ``fogpr_jax.control.servo``).
       gp_params: default model params (``fogpr_jax.gp.GPParams()`` if None).
 
     Returns:
@@ -176,12 +179,14 @@ def make_rollout(
     if not 1 <= success_window <= n_steps:
         raise ValueError(f"success_window must be in [1, n_steps={n_steps}], got {success_window}")
     spec = features_lib.make_spec(env.feature, **dict(env.feature_kwargs))
-    if spec.dim != model.dim_x:
+    want = 2 * spec.dim if state_input else spec.dim
+    if want != model.dim_x:
         raise ValueError(
             f"the scene's feature '{env.feature}' is {spec.dim}-D but the model has dim_x="
-            f"{model.dim_x}; build the model with dim_x={spec.dim}"
+            f"{model.dim_x}; build the model with dim_x={want}"
+            + (" (the feature change beside the state: state_input=True)" if state_input else "")
         )
-    ctrl = servo(model, env.n_grippers, sample=sample, mirror=mirror)
+    ctrl = servo(model, env.n_grippers, sample=sample, mirror=mirror, state_input=state_input)
     dtype = getattr(model, "dtype", None) or jnp.float64
     # Feature units: the scene's feature changes feature_unit times as much per metre of gripper
     # motion as a metric feature (1 for centroids, positions, distances); dx_scale is given in

@@ -46,7 +46,7 @@ def test_resolve_splits_structural_and_numeric_and_counts_rollouts():
     assert nested["model"]["kind"] == "linear" and nested["model"]["max_capacity"] == 300
     assert nested["env"]["overrides"] == {}
     # static rollout settings the task builder needs, with their defaults
-    assert nested["controller"] == {"sample": True, "mirror": False}
+    assert nested["controller"] == {"sample": True, "mirror": False, "state_input": False}
     assert nested["metrics"] == {"tol": None, "success_window": 10}
     assert nested["output"]["trace_stride"] == 1
 

@@ -54,7 +54,7 @@ def at_most_key(other: str) -> Constraint:
 
 
 for _k in ("model.sigma_rbf", "model.sigma_n", "controller.eta",
-           "controller.max_speed"):
+           "controller.max_speed", "controller.state_scale"):
     register_constraint(_k, positive)
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",
            "controller.max_query", "controller.min_learn_step", "controller.demo_steps",

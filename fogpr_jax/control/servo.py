@@ -35,6 +35,14 @@ Robustness (every rescue is counted in the state, see :class:`ServoState`):
   (``n_gated``).
 - invalid features (lost points, NaN) command zero and learn nothing (``n_invalid``); a
   non-finite command is zeroed (``n_nonfinite``); the speed cap counts ``n_saturated``.
+- *state input* (``servo(..., state_input=True)``, not in the paper): the model's input is
+  :math:`z = (\delta x / s_x,\ (\bar x - x_0) / (s_x\,c))`, the feature change beside the
+  state it happened at (:math:`\bar x`: the pair's midpoint; the query's state is the midpoint of
+  the move it asks for; :math:`x_0`: the first valid features, a fixed origin that keeps the
+  inputs O(1); :math:`c` = ``state_scale``), so the RBF kernel weighs pairs learned at similar
+  shapes of the object and the learned map is the local one. Without it :math:`H(\delta x)` is
+  one map for every shape, and pairs from other bends give confident wrong commands. The state
+  is the object's, not the goal's: a new goal keeps what was learned.
 - *demonstration*: while ``t < demo_steps`` the step commands the caller's ``dp_demo``
   (a scripted or hand-guided move, as the paper moved the robot by hand at the start) and learns
   from it like any other move.
@@ -95,6 +103,9 @@ class ControlParams(NamedTuple):
         commands do little or the wrong thing (ĝ near or below 0) is not pushed harder; near
         the goal, sensing noise biases ĝ up and the boost back to 1.
       max_boost: largest gain multiplier of the adaptive gain.
+      state_scale: unit of the state part of the model's input (``state_input``), as a multiple
+        of ``dx_scale``: states this far apart (in feature units, ``state_scale * dx_scale``)
+        are one RBF input unit apart, like two feature changes one ``dx_scale`` apart.
       min_seen: smallest fraction of the feedback points measured in a frame (not held or
         predicted by the tracker) for that frame to end or anchor a learned pair (the caller
         passes the fraction as ``seen``); 0 = learn from estimates too. A lost point's
@@ -117,6 +128,7 @@ class ControlParams(NamedTuple):
     gain_adapt: float = 0.0
     max_boost: float = 3.0
     min_seen: float = 0.0
+    state_scale: float = 10.0
 
 
 class ServoParams(NamedTuple):
@@ -153,6 +165,8 @@ class ServoState(NamedTuple):
         a plain control step: invalid, cut, warm-up or demonstration); prog_num, prog_den:
         EMAs of Δx·r and r·r in those units (adaptive gain);
         boost: the gain multiplier used at the last step (1 with ``gain_adapt = 0``).
+      x_ref: (dim_x,) the first valid features: the origin of the state input
+        (``state_input``; zeros before the first valid step).
     """
 
     model: Any
@@ -174,6 +188,7 @@ class ServoState(NamedTuple):
     prog_num: jax.Array
     prog_den: jax.Array
     boost: jax.Array
+    x_ref: jax.Array
 
 
 class Controller(NamedTuple):
@@ -222,7 +237,8 @@ def _data_radius(model_state, dtype):
     return jnp.where(n > 0, jnp.sqrt(ms), 1.0).astype(dtype)
 
 
-def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, dtype=None) -> Controller:
+def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, state_input: bool = False,
+          dtype=None) -> Controller:
     """Build the visual-servo controller around a model ``H: dx -> dp``.
 
     Args:
@@ -236,18 +252,31 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         coordinates (rolled towel: 4 from 6): there the gripper motions that leave the features
         unchanged are learned as a non-zero command at ``dx = 0``, which then feeds itself (a
         random walk along the null space; seen on the synthetic rope). Costs a second update.
+      state_input: the model sees the state beside the feature change (module docstring):
+        ``model.dim_x`` must then be twice the feature size, which is the controller's
+        ``dim_x``.
       dtype: float dtype of the controller's arrays (default: the model's, else float64).
 
     Returns:
       A :class:`Controller`; its ``step`` is pure and jittable.
     """
     dim_x, dim_y = int(model.dim_x), int(model.dim_y)
+    if state_input:
+        if dim_x % 2:
+            raise ValueError(f"state_input=True needs model.dim_x = 2 * the feature size (the feature "
+                             f"change beside the state), got the odd dim_x={dim_x}")
+        dim_x //= 2
     if dim_y != 3 * n_grippers:
         raise ValueError(
             f"model.dim_y must be 3 * n_grippers = {3 * n_grippers} (a 3-D velocity per gripper), "
             f"got {dim_y}; build the model with dim_y={3 * n_grippers}"
         )
     dtype = dtype or getattr(model, "dtype", None) or jnp.float64
+
+    def radius_inputs(model_state):
+        # the trust region measures the feature-change part of the stored inputs only
+        ins = _radius_inputs(model_state)
+        return (ins[0][..., :dim_x], ins[1]) if ins and state_input else ins
 
     def init(params: ServoParams) -> ServoState:
         return ServoState(
@@ -265,6 +294,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             prog_num=jnp.zeros((), dtype),
             prog_den=jnp.zeros((), dtype),
             boost=jnp.ones((), dtype),
+            x_ref=jnp.zeros((dim_x,), dtype),
         )
 
     def _check(name, a, n):
@@ -315,11 +345,19 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         # a select, which is what a batch needs anyway).
         dx_obs = (x - state.x_prev) / cp.dx_scale
         dp_obs = state.dp_prev / cp.dp_scale
+        state_unit = cp.dx_scale * jnp.asarray(cp.state_scale, dtype)
+        x_ref = jnp.where(state.has_prev, state.x_ref, x)  # the first valid frame's features
+
+        def with_state(dz, x_mid):
+            return jnp.concatenate([dz, (x_mid - x_ref) / state_unit]) if state_input else dz
+
+        z_obs = with_state(dx_obs, 0.5 * (x + state.x_prev))
+        z_mirror = with_state(-dx_obs, 0.5 * (x + state.x_prev))
 
         def learn_fn(s):
-            s = model.update(s, params.gp, dx_obs, dp_obs)
+            s = model.update(s, params.gp, z_obs, dp_obs)
             if mirror:
-                s = model.update(s, params.gp, -dx_obs, -dp_obs)
+                s = model.update(s, params.gp, z_mirror, -dp_obs)
             return s
 
         model_state = jax.lax.cond(learn, learn_fn, lambda s: s, state.model)
@@ -348,10 +386,10 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         # uses: skipped while it is off (max_query = 0; the radius is then 0 either way).
         radius = jax.lax.cond(jnp.asarray(cp.max_query) > 0,
                               lambda ms: cp.max_query * _data_radius(ms, dtype),
-                              lambda ms: jnp.zeros((), dtype), _radius_inputs(model_state))
+                              lambda ms: jnp.zeros((), dtype), radius_inputs(model_state))
         clip_q = (cp.max_query > 0) & (q_norm > radius)
         q = jnp.where(clip_q, q * (radius / jnp.maximum(q_norm, jnp.finfo(dtype).tiny)), q)
-        mean, var = model.predict(model_state, params.gp, q)
+        mean, var = model.predict(model_state, params.gp, with_state(q, x + 0.5 * cp.dx_scale * q))
         mean = mean.astype(dtype) * cp.dp_scale
         var = jnp.maximum(jnp.asarray(var, dtype), 0.0)
         k_explore, k_warm = jax.random.split(key)
@@ -391,11 +429,12 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             prog_num=prog_num,
             prog_den=prog_den,
             boost=boost,
+            x_ref=jnp.where(state.has_prev | ~valid, state.x_ref, x),
         )
         return new, dp
 
     def with_model(other) -> Controller:
-        return servo(other, n_grippers, sample=sample, mirror=mirror, dtype=dtype)
+        return servo(other, n_grippers, sample=sample, mirror=mirror, state_input=state_input, dtype=dtype)
 
     return Controller(init=init, step=step, dim_x=dim_x, n_grippers=n_grippers, model=model,
                       with_model=with_model)
