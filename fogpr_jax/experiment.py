@@ -37,12 +37,15 @@ def build_model(structural: Mapping[str, Any], dim_x: int, dim_y: int):
     kind = m.get("kind", "fogpr")
     dtype = jnp.float64 if m.get("dtype", "float64") == "float64" else jnp.float32
     cap = int(m.get("max_capacity", 300))
+    # With the state input (controller.state_input, dim_x = 2 x the features) the GP's linear
+    # mean stays W dx, on the feature change; the kernel sees the state too.
+    means = {"mean_inputs": dim_x // 2} if structural.get("controller", {}).get("state_input", False) else {}
     fo = dict(max_capacity=cap, forgetting=m.get("forgetting", "max_rowsum"),
-              replacement=m.get("replacement", "stable"))
+              replacement=m.get("replacement", "stable"), **means)
     static = {
         "fogpr": fo,
         "offline_gpr": fo,
-        "standard_gpr": {"max_points": cap},
+        "standard_gpr": {"max_points": cap, **means},
         "linear": {"normalized": bool(m.get("normalized", False))},
     }.get(kind)
     if static is None:

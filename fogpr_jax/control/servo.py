@@ -42,7 +42,9 @@ Robustness (every rescue is counted in the state, see :class:`ServoState`):
   inputs O(1); :math:`c` = ``state_scale``), so the RBF kernel weighs pairs learned at similar
   shapes of the object and the learned map is the local one. Without it :math:`H(\delta x)` is
   one map for every shape, and pairs from other bends give confident wrong commands. The state
-  is the object's, not the goal's: a new goal keeps what was learned.
+  is the object's, not the goal's: a new goal keeps what was learned. Build the model with
+  ``mean_inputs`` = the feature size (configs do) so that its linear mean stays
+  :math:`W\,\delta x` and only the kernel sees the state.
 - *demonstration*: while ``t < demo_steps`` the step commands the caller's ``dp_demo``
   (a scripted or hand-guided move, as the paper moved the robot by hand at the start) and learns
   from it like any other move.

@@ -71,6 +71,7 @@ def standard_gpr(
     dim_y: int = 6,
     optimizer: optax.GradientTransformation | None = None,
     dtype=jnp.float64,
+    mean_inputs: int | None = None,
 ) -> Model:
     """Build the O(N³) standard-GPR baseline.
 
@@ -79,6 +80,8 @@ def standard_gpr(
       dim_x, dim_y: sizes of δx and δp.
       optimizer: optax transformation for W (rate 1, scaled by ``params.mean_lr``).
       dtype: float64 (default) or float32.
+      mean_inputs: the mean sees the first ``mean_inputs`` inputs only (None: all; as
+        :func:`fogpr_jax.gp.fogpr`).
 
     Returns:
       ``Model(init, update, predict, dim_x, dim_y, "standard_gpr", dtype, check=...)``.
@@ -106,7 +109,7 @@ def standard_gpr(
         dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
-        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr)
+        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr, n_inputs=mean_inputs)
         i = jnp.mod(state.n_updates, N)  # slots fill in order, then the oldest is replaced
         at_i = jnp.arange(N) == i
         X = jnp.where(at_i[:, None], dx[None, :], state.X)

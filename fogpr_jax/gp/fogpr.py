@@ -157,6 +157,7 @@ def fogpr(
     dtype=jnp.float64,
     hyper_optimizer: optax.GradientTransformation | None = None,
     online_hyper: bool = True,
+    mean_inputs: int | None = None,
 ) -> Model:
     """Build an FO-GPR model with static shapes.
 
@@ -176,6 +177,9 @@ def fogpr(
         faster executable, ~100 KB instead of ~7 MB of scratch memory at M = 300) and then
         refuses ``params.hyper_every > 0``; ``model.specialize(params)`` picks this variant
         for params with ``hyper_every == 0``.
+      mean_inputs: the linear mean W·δx uses the first ``mean_inputs`` entries of the input
+        only (None: all); the kernel sees all of them (``fogpr_jax.control.servo``'s state
+        input: the mean stays a function of the feature change).
 
     Returns:
       ``Model(init, update, predict, dim_x, dim_y, "fogpr", dtype, update_predict, check,
@@ -186,6 +190,9 @@ def fogpr(
     """
     M = _common.check_int("max_capacity", max_capacity)
     dim_x = _common.check_int("dim_x", dim_x)
+    if mean_inputs is not None and not 0 <= int(mean_inputs) <= dim_x:
+        raise ValueError(f"mean_inputs must be in [0, dim_x={dim_x}] (the leading inputs the mean "
+                         f"sees), got {mean_inputs}")
     dim_y = _common.check_int("dim_y", dim_y)
     if replacement not in REPLACEMENTS:
         raise ValueError(f"replacement must be one of {REPLACEMENTS}, got {replacement!r}")
@@ -249,7 +256,7 @@ def fogpr(
         at_i = jnp.asarray(slots) == i
         others = state.mask & ~at_i  # points that stay
 
-        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr)
+        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr, n_inputs=mean_inputs)
 
         b = jnp.where(others, rbf_vector(state.X, dx, sig_rbf), 0)
         # Old column of K at slot i (zero while growing): for row sums and the rank-2 form.
@@ -335,7 +342,7 @@ def fogpr(
             return model
         if not variant:
             variant.append(fogpr(M, dim_x, dim_y, forgetting, replacement, optimizer, dtype,
-                                 hyper_optimizer, online_hyper=False))
+                                 hyper_optimizer, online_hyper=False, mean_inputs=mean_inputs))
         return variant[0]
 
     model = Model(_common.checked(init, check, argnum=0), _common.checked(update, check),

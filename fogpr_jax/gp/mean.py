@@ -42,7 +42,7 @@ def mean_init(optimizer: optax.GradientTransformation, dim_x: int, dim_y: int, d
     return W, optimizer.init(W)
 
 
-def mean_step(optimizer, W, opt_state: Any, dx, dp, lr, normalize: bool = True):
+def mean_step(optimizer, W, opt_state: Any, dx, dp, lr, normalize: bool = True, n_inputs: int | None = None):
     """One optimiser step on ½‖δp − W δx‖²; the update is multiplied by ``lr``.
 
     Args:
@@ -52,10 +52,15 @@ def mean_step(optimizer, W, opt_state: Any, dx, dp, lr, normalize: bool = True):
       dx, dp: the pair (d,), (p,).
       lr: rate γ (stable for 0 < γ < 2 with the default SGD and ``normalize``).
       normalize: divide the gradient by ``MEAN_EPS + ‖δx‖²`` (NLMS; see the module docstring).
+      n_inputs: the mean sees only the first ``n_inputs`` entries of δx (static; None: all):
+        the other columns of W get no gradient and stay as they are (zero from
+        :func:`mean_init`).
 
     Returns:
       (W_new, opt_state_new).
     """
+    if n_inputs is not None and n_inputs < dx.shape[-1]:
+        dx = jnp.where(jnp.arange(dx.shape[-1]) < n_inputs, dx, 0)
     grad = jax.grad(mean_loss)(W, dx, dp)
     if normalize:
         grad = grad / (MEAN_EPS + jnp.dot(dx, dx)).astype(grad.dtype)

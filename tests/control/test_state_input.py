@@ -82,3 +82,17 @@ def test_the_rollout_doubles_the_models_input_and_names_the_size(rng):
                              tol=5e-3, state_input=True)
     with pytest.raises(ValueError, match="odd dim_x=7"):
         servo(gp.make("fogpr", dim_x=7, dim_y=6, max_capacity=30), 2, state_input=True)
+
+
+def test_configs_with_the_state_input_keep_the_mean_on_the_feature_change(rng):
+    from fogpr_jax import experiment
+
+    for kind in ("fogpr", "offline_gpr", "standard_gpr"):
+        model = experiment.build_model({"model": {"kind": kind, "max_capacity": 10},
+                                        "controller": {"state_input": True}}, 12, 6)
+        p = gp.GPParams(capacity=10, mean_lr=0.5)
+        s = model.init(p)
+        for _ in range(3):
+            s = model.update(s, p, rng.normal(size=12), rng.normal(size=6))
+        W = np.asarray(s.W)
+        assert np.all(W[:, 6:] == 0) and np.any(W[:, :6] != 0), kind

@@ -4,6 +4,7 @@ mean_lr scales any optax rule."""
 import jax
 import numpy as np
 import optax
+import pytest
 
 from fogpr_jax import gp
 from fogpr_jax.gp.mean import mean_init, mean_step
@@ -62,3 +63,30 @@ def test_the_plain_sgd_mean_diverges_at_d135_and_the_normalised_one_stays_bounde
         for dx, dp in zip(X, Y):
             W, s = mean_step(optax.sgd(1.0), W, s, dx, dp, 0.5)
     assert np.linalg.norm(Y - X @ np.asarray(W).T) < 0.3 * e0
+
+
+def test_a_mean_on_the_leading_inputs_ignores_the_rest_in_fogpr_and_standard_gpr(stream):
+    """mean_inputs=k: the NLMS recurrence on the first k inputs only; W's other columns stay 0,
+    and the prediction is the GP's with that mean (the kernel still sees every input)."""
+    X, Y = stream(30, step=0.2)
+    k, params = 4, gp.GPParams(mean_lr=0.3, capacity=40)
+    W = np.zeros((6, 6))
+    for dx, dp in zip(X, Y):
+        W = W + 0.3 * np.outer(dp - W[:, :k] @ dx[:k], np.r_[dx[:k], np.zeros(6 - k)]) / (1.0 + dx[:k] @ dx[:k])
+    assert np.all(W[:, k:] == 0)
+    q = X[3] * 0.7
+    for model in (gp.fogpr(max_capacity=40, dim_x=6, dim_y=6, mean_inputs=k),
+                  gp.standard_gpr(max_points=40, dim_x=6, dim_y=6, mean_inputs=k)):
+        s = model.init(params)
+        for dx, dp in zip(X, Y):
+            s = model.update(s, params, dx, dp)
+        np.testing.assert_allclose(np.asarray(s.W), W, rtol=1e-11, atol=1e-13)
+        # the GP with that mean, by hand
+        d2 = ((X[:, None, :] - X[None, :, :]) ** 2).sum(-1)
+        K = np.exp(-d2 / (2 * params.sigma_rbf**2)) + params.sigma_n**2 * np.eye(len(X))
+        kq = np.exp(-((X - q) ** 2).sum(-1) / (2 * params.sigma_rbf**2))
+        ref = W @ q + kq @ np.linalg.solve(K, Y - X @ W.T)
+        mean, _ = model.predict(s, params, q)
+        np.testing.assert_allclose(np.asarray(mean), ref, rtol=1e-6, atol=1e-8)
+    with pytest.raises(ValueError, match=r"mean_inputs must be in \[0, dim_x=6\]"):
+        gp.fogpr(max_capacity=4, dim_x=6, dim_y=6, mean_inputs=7)
