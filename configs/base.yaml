@@ -64,8 +64,8 @@ controller:
   # fewer than gripper coordinates, and the lag offset at the goal (fogpr_jax.control.servo).
   mirror: true
   # The model sees the state beside the feature change (a local map; fogpr_jax.control.servo).
-  # Tuning seeds 0-15: plastic sheet 7/16, 5/16 -> 11/16, 9/16 (state_scale 3), but the pegs
-  # lose under noise at every state_scale tried (3, 10, 30): off.
+  # Tuning seeds 0-15: the plastic sheet gains a little (7/16, 5/16 -> 7/16, 8/16 at
+  # state_scale 3), the pegs lose under noise at every state_scale tried (3, 10, 30): off.
   state_input: false
   state_scale: 10.0
 tracker:
