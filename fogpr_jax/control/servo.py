@@ -347,19 +347,19 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         # a select, which is what a batch needs anyway).
         dx_obs = (x - state.x_prev) / cp.dx_scale
         dp_obs = state.dp_prev / cp.dp_scale
-        state_unit = cp.dx_scale * jnp.asarray(cp.state_scale, dtype)
         x_ref = jnp.where(state.has_prev, state.x_ref, x)  # the first valid frame's features
 
         def with_state(dz, x_mid):
-            return jnp.concatenate([dz, (x_mid - x_ref) / state_unit]) if state_input else dz
-
-        z_obs = with_state(dx_obs, 0.5 * (x + state.x_prev))
-        z_mirror = with_state(-dx_obs, 0.5 * (x + state.x_prev))
+            """The model's input: ``dz`` beside the state ``x_mid`` (``state_input``), else ``dz``."""
+            if not state_input:
+                return dz
+            return jnp.concatenate([dz, (x_mid - x_ref) / (cp.dx_scale * jnp.asarray(cp.state_scale, dtype))])
 
         def learn_fn(s):
-            s = model.update(s, params.gp, z_obs, dp_obs)
+            x_mid = 0.5 * (x + state.x_prev)
+            s = model.update(s, params.gp, with_state(dx_obs, x_mid), dp_obs)
             if mirror:
-                s = model.update(s, params.gp, z_mirror, -dp_obs)
+                s = model.update(s, params.gp, with_state(-dx_obs, x_mid), -dp_obs)
             return s
 
         model_state = jax.lax.cond(learn, learn_fn, lambda s: s, state.model)
@@ -431,7 +431,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             prog_num=prog_num,
             prog_den=prog_den,
             boost=boost,
-            x_ref=jnp.where(state.has_prev | ~valid, state.x_ref, x),
+            x_ref=jnp.where(state.has_prev | ~valid, state.x_ref, x) if state_input else state.x_ref,
         )
         return new, dp
 
