@@ -28,6 +28,8 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from fogpr_jax.control.servo import _clip_per_gripper
+
 __all__ = ["fd_jacobian", "oracle_command", "OracleTrace", "oracle_rollout"]
 
 
@@ -120,15 +122,12 @@ def oracle_rollout(env, feat_points: Callable, params, key, n_steps: int, *, eta
     def body(carry, _):
         s, n_sat, n_bad = carry
         J, x0 = fd_jacobian(step, feat, s, eps, dim_y)
-        dp = oracle_command(J, x_goal - x0, eta, damping).reshape(G, 3)
+        dp = oracle_command(J, x_goal - x0, eta, damping)
         finite = jnp.all(jnp.isfinite(dp))
-        dp = jnp.where(finite, dp, 0.0)
-        norm = jnp.linalg.norm(dp, axis=-1, keepdims=True)
-        cut = jnp.minimum(1.0, max_speed / jnp.maximum(norm, jnp.finfo(dp.dtype).tiny))
-        dp = dp * cut
-        s = step(s, dp.reshape(-1))
+        dp, cut = _clip_per_gripper(jnp.where(finite, dp, 0.0), G, max_speed)
+        s = step(s, dp)
         e = jnp.linalg.norm(feat(s) - x_goal)
-        return (s, n_sat + jnp.any(cut < 1.0), n_bad + ~finite), (e, jnp.linalg.norm(dp), s.grippers)
+        return (s, n_sat + cut, n_bad + ~finite), (e, jnp.linalg.norm(dp), s.grippers)
 
     e0 = jnp.linalg.norm(feat(start) - x_goal)
     if hasattr(env, "goal_actions"):
