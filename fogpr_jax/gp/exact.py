@@ -23,7 +23,7 @@ import optax
 from fogpr_jax.gp import _common
 from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.kernels import rbf_vector
-from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
+from fogpr_jax.gp.mean import check_mean_inputs, default_mean_optimizer, mean_init, mean_step
 from fogpr_jax.gp.params import GPParams
 
 __all__ = ["ExactGPState", "standard_gpr", "gram"]
@@ -88,6 +88,7 @@ def standard_gpr(
     """
     N = _common.check_int("max_points", max_points)
     dim_x = _common.check_int("dim_x", dim_x)
+    mean_inputs = check_mean_inputs(mean_inputs, dim_x)
     dim_y = _common.check_int("dim_y", dim_y)
     dt = _common.resolve_dtype(dtype)
     opt = default_mean_optimizer() if optimizer is None else optimizer

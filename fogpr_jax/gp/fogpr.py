@@ -64,7 +64,7 @@ from fogpr_jax.gp import _common, hyper
 from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.forgetting import get_forgetting
 from fogpr_jax.gp.kernels import rbf_vector
-from fogpr_jax.gp.mean import default_mean_optimizer, mean_init, mean_step
+from fogpr_jax.gp.mean import check_mean_inputs, default_mean_optimizer, mean_init, mean_step
 from fogpr_jax.gp.params import GPParams, _concrete
 
 __all__ = ["FOGPRState", "fogpr", "refactor", "adapt_hyper", "REPLACEMENTS"]
@@ -190,9 +190,7 @@ def fogpr(
     """
     M = _common.check_int("max_capacity", max_capacity)
     dim_x = _common.check_int("dim_x", dim_x)
-    if mean_inputs is not None and not 0 <= int(mean_inputs) <= dim_x:
-        raise ValueError(f"mean_inputs must be in [0, dim_x={dim_x}] (the leading inputs the mean "
-                         f"sees), got {mean_inputs}")
+    mean_inputs = check_mean_inputs(mean_inputs, dim_x)
     dim_y = _common.check_int("dim_y", dim_y)
     if replacement not in REPLACEMENTS:
         raise ValueError(f"replacement must be one of {REPLACEMENTS}, got {replacement!r}")

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-__all__ = ["MEAN_EPS", "default_mean_optimizer", "mean_init", "mean_step", "mean_loss"]
+__all__ = ["MEAN_EPS", "default_mean_optimizer", "mean_init", "mean_step", "mean_loss", "check_mean_inputs"]
 
 MEAN_EPS = 1.0  # ε_W of the normalised step, in model-input units (dx / dx_scale)
 
@@ -35,6 +35,15 @@ def mean_loss(W: jax.Array, dx: jax.Array, dp: jax.Array) -> jax.Array:
     """½‖δp − W δx‖² for W (p, d), δx (d,), δp (p,)."""
     e = dp - W @ dx
     return 0.5 * jnp.dot(e, e)
+
+
+def check_mean_inputs(mean_inputs, dim_x: int):
+    """``mean_inputs`` of a model constructor (the leading inputs the mean sees; None: all),
+    checked against its ``dim_x``."""
+    if mean_inputs is not None and not 0 <= int(mean_inputs) <= dim_x:
+        raise ValueError(f"mean_inputs must be in [0, dim_x={dim_x}] (the leading inputs the mean "
+                         f"sees), got {mean_inputs}")
+    return None if mean_inputs is None else int(mean_inputs)
 
 
 def mean_init(optimizer: optax.GradientTransformation, dim_x: int, dim_y: int, dtype):
