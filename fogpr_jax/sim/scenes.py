@@ -353,7 +353,15 @@ def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
         xs = np.unique(np.rint(np.linspace(1, nx - 1, k)).astype(int))
         ys = np.unique(np.rint(np.linspace(0, ny, k)).astype(int))
         idx = tuple(_select(ij, x=int(x), y=int(y))[0] for x in xs for y in ys)
-        return idx, {"point": len(idx) // 2}  # surface variation around the sheet's centre
+        # Surface variation around the sheet's centre, over smooth weights (biweight, R = 3.5 mean
+        # spacings) rather than the spec's default kNN of 10: four of the centre's neighbours on
+        # this grid are equidistant at the 10th place, and which two a kNN takes flips with
+        # sub-micrometre noise (a jump of ~5 % of σ; under 0.3 mm of noise a bias of ±3e-3 and a
+        # std of 1-4e-3, against the 5e-3 tolerance). R = 3.5 keeps ~5 effective points here
+        # (3 make σ valid; R = 3 kept ~3.5 and lost validity under noise). Tuning seeds 0-63,
+        # 300 steps, clean / noisy: kNN 10 40/64, 23/64; this 39/64, 36/64; kNN 8 (tie-free on
+        # this grid, not on others) 46/64, 26/64 (benchmarks/results/sheet_neighbourhood_tuning.json).
+        return idx, {"point": len(idx) // 2, "neighbourhood": {"kind": "adaptive", "radius": 3.5}}
     if cfg.feature == "two_points":
         # Two hole points one row above the bottom edge, a quarter in from each side.
         xa, xb = int(round(nx / 4)), int(round(3 * nx / 4))

@@ -157,3 +157,39 @@ def test_a_second_call_with_new_points_does_not_recompile(batch, count_compiles)
     with count_compiles() as n:
         f(F.make_spec("rolled_towel"), pts[1] + 1.0, mask[1])  # equal spec, new data
     assert n[0] == 0
+
+
+def _sheet_feedback_grid():
+    """The plastic sheet scene's 25 feedback points at rest (its 9 x 6 grid, 4 cm spacing, the
+    scene's own selection) and the scene's keyword arguments of its feature spec."""
+    from fogpr_jax.sim import scenes
+
+    cfg = scenes.default_config("plastic_sheet")
+    ij = np.array([(i, j, 0) for i in range(9) for j in range(6)])
+    idx, kw = scenes._feedback(cfg, ij)
+    return ij[list(idx)] * 0.04, kw
+
+
+@pytest.mark.parametrize("bend", [(1.0, 0.0, 0.0), (1.0, 0.5, 0.0)], ids=["cylinder", "bowl"])
+def test_the_sheet_surface_variation_has_no_jumps_on_its_feedback_grid(bend):
+    # On the sheet's feedback grid four neighbours of the centre point are equidistant: a kNN
+    # neighbourhood of 10 takes two of the four, and which two flips with sub-micrometre noise
+    # (a jump of ~5 % of the value). The scene's neighbourhood is continuous there: changes
+    # proportional to the noise.
+    grid, kw = _sheet_feedback_grid()
+    g = grid - grid[kw["point"]]
+    a, b, c = bend
+    pts = np.c_[g[:, :2], a * g[:, 0] ** 2 + b * g[:, 1] ** 2 + c * g[:, 0] * g[:, 1]]
+    eps = 1e-7
+    noisy = pts[None] + eps * np.random.default_rng(0).normal(size=(40,) + pts.shape)
+    mask = np.ones(len(pts), bool)
+
+    def jump(spec):
+        f = jax.jit(jax.vmap(lambda p: F.compute(spec, p, mask)[0][3]))
+        return float(np.max(np.abs(np.asarray(f(noisy)) - float(f(pts[None])[0]))))
+
+    scene = F.make_spec("centroid_surface_variation", **kw)
+    knn10 = F.make_spec("centroid_surface_variation", point=kw["point"], neighbourhood={"kind": "knn", "k": 10})
+    assert scene != knn10 and bool(F.compute(scene, pts, mask)[1])
+    assert jump(scene) < 1e-6  # Lipschitz ~1/m: ~1e-7 for 1e-7 m of noise
+    assert jump(knn10) > 1e-5  # the tie: a jump whatever the noise's size

@@ -55,8 +55,9 @@ def test_every_scene_resets_and_steps_200_random_actions_without_nan(rollouts, n
     assert env.feature == registry.SCENES[name].feature
     assert env.success_tol == registry.SCENES[name].tol
     assert all(0 <= i < env.n_points for i in env.feedback_idx)
-    for v in env.feature_kwargs.values():
-        assert all(0 <= i < env.n_feedback for i in np.atleast_1d(v))
+    for k, v in env.feature_kwargs.items():
+        if k != "neighbourhood":  # the rest are indices into the feedback points
+            assert all(0 <= i < env.n_feedback for i in np.atleast_1d(v))
 
 
 def _reference_c_steps(env, physics, grippers, dps, params):
