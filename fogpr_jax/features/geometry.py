@@ -8,7 +8,11 @@ them over worlds, time and batches.
 
 Neighbourhoods (:class:`Neighbourhood`) of a query point q:
 
-* ``"knn"``: the ``k`` nearest valid points (q itself included), ``lax.top_k`` per row.
+* ``"knn"``: the ``k`` nearest valid points (q itself included), ``lax.top_k`` per row. On a
+  grid of points several neighbours are often equidistant at the k-th place; which of them the
+  kNN takes then flips with any noise, and the feature jumps (the plastic sheet's feedback grid
+  with k = 10: ~5 % of its surface variation; its scene uses ``"adaptive"``). Pick k past a
+  complete shell of the layout, or ``"adaptive"``.
 * ``"radius"``: every valid point with ``‖p_j − q‖ ≤ radius`` (absolute units).
 * ``"adaptive"``: biweight ``w_j = (1 − ‖p_j − q‖²/R²)²₊`` with ``R = radius · s̄`` where s̄ is the
   mean nearest-neighbour spacing of the valid points: scale-free and smooth in time (no
