@@ -123,8 +123,9 @@ register_section(Section("controller", "ctrl", {
     "sample": Field(bool, True, doc="sample the command (exploration) or use the predictive mean"),
     "mirror": Field(bool, False, doc="also learn each move's mirror (-dx, -dp): removes the "
                                      "null-space drift where features < gripper coordinates"),
-    "state_input": Field(bool, False, doc="the model sees the state (x - x_goal, unit state_scale * "
-                                          "dx_scale) beside the feature change: a local map"),
+    "state_input": Field(bool, False, doc="the model sees the state (x - x0, x0 the first valid "
+                                          "features; unit state_scale * dx_scale) beside the "
+                                          "feature change: a local map"),
 }, params_class="fogpr_jax.control:ControlParams"))
 register_section(Section("tracker", "tracker", {}, params_class="fogpr_jax.features:TrackerParams"))
 register_section(Section("env", "env", {

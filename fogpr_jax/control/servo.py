@@ -431,7 +431,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             prog_num=prog_num,
             prog_den=prog_den,
             boost=boost,
-            x_ref=jnp.where(state.has_prev | ~valid, state.x_ref, x) if state_input else state.x_ref,
+            x_ref=jnp.where(valid, x_ref, state.x_ref) if state_input else state.x_ref,
         )
         return new, dp
 

@@ -358,9 +358,8 @@ def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
         # this grid are equidistant at the 10th place, and which two a kNN takes flips with
         # sub-micrometre noise (a jump of ~5 % of σ; under 0.3 mm of noise a bias of ±3e-3 and a
         # std of 1-4e-3, against the 5e-3 tolerance). R = 3.5 keeps ~5 effective points here
-        # (3 make σ valid; R = 3 kept ~3.5 and lost validity under noise). Tuning seeds 0-63,
-        # 300 steps, clean / noisy: kNN 10 40/64, 23/64; this 39/64, 36/64; kNN 8 (tie-free on
-        # this grid, not on others) 46/64, 26/64 (benchmarks/results/sheet_neighbourhood_tuning.json).
+        # (3 make σ valid; R = 3 kept ~3.5 and lost validity under noise). Trials: README ("The
+        # sheet's surface variation had jumps"), benchmarks/results/sheet_neighbourhood_tuning.json.
         return idx, {"point": len(idx) // 2, "neighbourhood": {"kind": "adaptive", "radius": 3.5}}
     if cfg.feature == "two_points":
         # Two hole points one row above the bottom edge, a quarter in from each side.
