@@ -23,7 +23,7 @@ import optax
 from fogpr_jax.gp import _common
 from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.kernels import rbf_vector
-from fogpr_jax.gp.mean import check_mean_inputs, default_mean_optimizer, mean_init, mean_step
+from fogpr_jax.gp.mean import check_mean_inputs, default_mean_optimizer, mean_init, mean_update
 from fogpr_jax.gp.params import GPParams
 
 __all__ = ["ExactGPState", "standard_gpr", "gram"]
@@ -32,7 +32,8 @@ __all__ = ["ExactGPState", "standard_gpr", "gram"]
 class ExactGPState(NamedTuple):
     """X (N, d), Y (N, p), mask (N,), L (N, N) Cholesky factor of A on active slots (identity on
     empty ones), W (p, d), opt_state, count, n_updates, n_skipped, n_guard, n_clamped (updates
-    with a traced σ_RBF ≤ 0, raised to a tiny positive number)."""
+    with a traced σ_RBF ≤ 0, raised to a tiny positive number), F (p, d) the forward model
+    (``GPParams.mean_damping``)."""
 
     X: jax.Array
     Y: jax.Array
@@ -45,6 +46,7 @@ class ExactGPState(NamedTuple):
     n_skipped: jax.Array
     n_guard: jax.Array
     n_clamped: jax.Array
+    F: jax.Array
 
 
 def _sigma_rbf(params, dtype):
@@ -102,7 +104,7 @@ def standard_gpr(
         z = jnp.zeros((), jnp.int32)
         return ExactGPState(
             jnp.zeros((N, dim_x), dt), jnp.zeros((N, dim_y), dt), jnp.zeros((N,), bool),
-            jnp.eye(N, dtype=dt), W, opt_state, z, z, z, z, z,
+            jnp.eye(N, dtype=dt), W, opt_state, z, z, z, z, z, jnp.zeros_like(W),
         )
 
     def update(state: ExactGPState, params: GPParams, dx, dp) -> ExactGPState:
@@ -110,7 +112,8 @@ def standard_gpr(
         dx = _common.check_vector("dx", dx, dim_x, dt, "dim_x, the feature velocity")
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
-        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr, n_inputs=mean_inputs)
+        W, opt_state, F = mean_update(opt, state.W, state.opt_state, state.F, dx, dp, params.mean_lr,
+                                      params.mean_damping, n_inputs=mean_inputs)
         i = jnp.mod(state.n_updates, N)  # slots fill in order, then the oldest is replaced
         at_i = jnp.arange(N) == i
         X = jnp.where(at_i[:, None], dx[None, :], state.X)
@@ -124,10 +127,10 @@ def standard_gpr(
         new = (X, Y, mask, L, jnp.minimum(state.count + 1, N).astype(jnp.int32))
         old = (state.X, state.Y, state.mask, state.L, state.count)
         X, Y, mask, L, count = _common.select_tree(ok, new, old)
-        W, opt_state = _common.select_tree(ok_in, (W, opt_state), (state.W, state.opt_state))
+        W, opt_state, F = _common.select_tree(ok_in, (W, opt_state, F), (state.W, state.opt_state, state.F))
         return ExactGPState(X, Y, mask, L, W, opt_state, count,
                             **_common.count_outcome(state, ok_in, ~ok_l),
-                            n_clamped=state.n_clamped + clamped.astype(jnp.int32))
+                            n_clamped=state.n_clamped + clamped.astype(jnp.int32), F=F)
 
     def predict(state: ExactGPState, params: GPParams, dx_q):
         """Posterior mean (p,) and latent variance () at δx_q (d,)."""

@@ -20,7 +20,8 @@ steps (the labels are those of ``docs/notation.md``):
   C = [[g_i, 1 + gᵀd], [1 + dᵀg, dᵀh]]. It loses digits when the 2×2 det(C) cancels, which is
   the usual case because the forgotten point is the most redundant one (drift table in
   benchmarks/results/gp.json; ``tests/gp/test_fogpr.py`` bounds it).
-- **[predict]** with the current linear mean W (learned by optax on ½‖δp − W δx‖²):
+- **[predict]** with the current linear mean W (learned by optax on ½‖δp − W δx‖², or the
+  damped inverse of a forward model F while ``params.mean_damping`` > 0; :mod:`fogpr_jax.gp.mean`):
 
   .. math::  \mu(δx_*) = W δx_* + k_*^T A^{-1} (Y - X W^T), \quad
              v(δx_*) = 1 - k_*^T A^{-1} k_*  \;(\text{latent variance, no } σ_n^2, \ge 0).
@@ -64,7 +65,7 @@ from fogpr_jax.gp import _common, hyper
 from fogpr_jax.gp._common import Model
 from fogpr_jax.gp.forgetting import get_forgetting
 from fogpr_jax.gp.kernels import rbf_vector
-from fogpr_jax.gp.mean import check_mean_inputs, default_mean_optimizer, mean_init, mean_step
+from fogpr_jax.gp.mean import check_mean_inputs, default_mean_optimizer, mean_init, mean_update
 from fogpr_jax.gp.params import GPParams, _concrete
 
 __all__ = ["FOGPRState", "fogpr", "refactor", "adapt_hyper", "REPLACEMENTS"]
@@ -79,6 +80,8 @@ class FOGPRState(NamedTuple):
       X: (M, d) stored inputs δx.  Y: (M, p) stored targets δp (raw, not residuals).
       mask: (M,) bool, slot holds a point.  A_inv: (M, M) inverse of A on active slots.
       W: (p, d) linear-mean weights.  opt_state: optax state of W.
+      F: (p, d) the forward model δx ≈ Fᵀ δp (W is its damped inverse while
+        ``params.mean_damping`` > 0; learned either way).
       rowsum: (M,) Σ_j A[i, j] over active j (for max-rowsum forgetting).
       t_in: (M,) int32 update index at which the slot was filled.
       count: points stored.  n_updates: accepted observations.
@@ -107,6 +110,7 @@ class FOGPRState(NamedTuple):
     n_hyper: jax.Array
     n_hyper_clamped: jax.Array
     n_clamped: jax.Array
+    F: jax.Array
 
 
 def _tiny(dtype):
@@ -231,6 +235,7 @@ def fogpr(
             n_hyper=z32,
             n_hyper_clamped=z32,
             n_clamped=z32,
+            F=jnp.zeros_like(W),
         )
 
     def step(state: FOGPRState, params: GPParams, dx, dp, dx_q=None):
@@ -254,7 +259,8 @@ def fogpr(
         at_i = jnp.asarray(slots) == i
         others = state.mask & ~at_i  # points that stay
 
-        W, opt_state = mean_step(opt, state.W, state.opt_state, dx, dp, params.mean_lr, n_inputs=mean_inputs)
+        W, opt_state, F = mean_update(opt, state.W, state.opt_state, state.F, dx, dp, params.mean_lr,
+                                      params.mean_damping, n_inputs=mean_inputs)
 
         b = jnp.where(others, rbf_vector(state.X, dx, sig_rbf), 0)
         # Old column of K at slot i (zero while growing): for row sums and the rank-2 form.
@@ -286,14 +292,16 @@ def fogpr(
 
         rowsum = jnp.where(others, state.rowsum + b - k_old, 0)
         rowsum = jnp.where(at_i, jnp.sum(b) + c, rowsum)
-        ok_w = ok_in & jnp.all(jnp.isfinite(W))  # a diverging mean rate must not poison the state
-        mean_part = _common.select_tree(ok_w, (W, opt_state), (state.W, state.opt_state))
+        # A diverging mean rate must not poison the state.
+        ok_w = ok_in & jnp.all(jnp.isfinite(W)) & jnp.all(jnp.isfinite(F))
+        mean_part = _common.select_tree(ok_w, (W, opt_state, F), (state.W, state.opt_state, state.F))
         new = state._replace(
             **_write_slot(state, i, ok, full, dx, dp),
             A_inv=A_inv_new,
             rowsum=jnp.where(ok, rowsum, state.rowsum),
             W=mean_part[0],
             opt_state=mean_part[1],
+            F=mean_part[2],
             **_common.count_outcome(state, ok_in, ~ok_g, ~ok_w),
             n_clamped=state.n_clamped + (sig_clamped | (cap != cap_in)).astype(jnp.int32),
         )

@@ -11,6 +11,14 @@ the a-posteriori error is :math:`e (1 − γ r)` with :math:`r = ‖δx‖²/(ε
 so W stays bounded for any input scale whenever :math:`0 < γ < 2`. Small inputs
 (:math:`‖δx‖ \ll 1`) get the plain LMS step with rate γ, so noise-sized feature changes move W
 little.
+
+Fitting δp on δx puts the sensing noise of δx in the regressor, and least squares then shrinks
+W by the ratio of signal to signal-plus-noise power (errors in variables): near the goal, where
+a step's feature change is the size of the noise, the learned map asks for less than it should.
+With ``GPParams.mean_damping`` λ > 0 the models fit the forward map instead, δx ≈ Fᵀ δp
+(:func:`forward_step`: the regressor is the command, known exactly, and the noise sits in the
+target, where least squares stays unbiased), and use its damped inverse
+W = (F Fᵀ + λ I)⁻¹ F (:func:`forward_inverse`) as the mean.
 """
 
 from __future__ import annotations
@@ -21,7 +29,8 @@ import jax
 import jax.numpy as jnp
 import optax
 
-__all__ = ["MEAN_EPS", "default_mean_optimizer", "mean_init", "mean_step", "mean_loss", "check_mean_inputs"]
+__all__ = ["MEAN_EPS", "default_mean_optimizer", "mean_init", "mean_step", "mean_loss", "check_mean_inputs",
+           "forward_step", "forward_inverse", "mean_update"]
 
 MEAN_EPS = 1.0  # ε_W of the normalised step, in model-input units (dx / dx_scale)
 
@@ -76,3 +85,52 @@ def mean_step(optimizer, W, opt_state: Any, dx, dp, lr, normalize: bool = True, 
     updates, opt_state = optimizer.update(grad, opt_state, W)
     W_new = W + jnp.asarray(lr, W.dtype) * updates.astype(W.dtype)
     return W_new, opt_state
+
+
+def _mask_inputs(dx, n_inputs):
+    if n_inputs is not None and n_inputs < dx.shape[-1]:
+        return jnp.where(jnp.arange(dx.shape[-1]) < n_inputs, dx, 0)
+    return dx
+
+
+def forward_step(F, dx, dp, lr, n_inputs: int | None = None):
+    r"""One normalised step of the forward model δx ≈ Fᵀ δp (F (p, d), as W's shape).
+
+    .. math::  F \leftarrow F + γ\, \frac{δp\, (δx - F^T δp)^T}{ε_W + ‖δp‖^2}.
+
+    The regressor is the command δp, known exactly; the sensing noise of δx is in the target,
+    where least squares stays unbiased (fitting δp on a noisy δx attenuates W by the ratio of
+    signal to signal-plus-noise power). Bounded for 0 < γ < 2 as :func:`mean_step`.
+    """
+    dx = _mask_inputs(dx, n_inputs)
+    e = dx - F.T @ dp
+    step = jnp.outer(dp, e) / (MEAN_EPS + jnp.dot(dp, dp))
+    return F + jnp.asarray(lr, F.dtype) * step.astype(F.dtype)
+
+
+def forward_inverse(F, damping):
+    r"""The damped inverse of the forward model, W = (F Fᵀ + λ I)⁻¹ F (p, d).
+
+    Each singular value s of F maps to s / (s² + λ): at most 1 / (2√λ), so a direction the
+    forward model has barely seen gets a bounded gain instead of 1/s.
+    """
+    p = F.shape[0]
+    G = F @ F.T + jnp.asarray(damping, F.dtype) * jnp.eye(p, dtype=F.dtype)
+    return jnp.linalg.solve(G, F)
+
+
+def mean_update(optimizer, W, opt_state, F, dx, dp, lr, damping, n_inputs: int | None = None):
+    """The linear mean's step, inverse or forward by ``damping`` (a runtime number).
+
+    ``damping`` = 0: W by :func:`mean_step` (δp on δx). ``damping`` > 0: the forward model F by
+    :func:`forward_step` and W = :func:`forward_inverse` (F, damping). F is learned either way
+    (one (p, d) product), so the choice vmaps.
+
+    Returns:
+      (W_new, opt_state_new, F_new).
+    """
+    W_inv, opt_state = mean_step(optimizer, W, opt_state, dx, dp, lr, n_inputs=n_inputs)
+    F_new = forward_step(F, dx, dp, lr, n_inputs)
+    fwd = jnp.asarray(damping) > 0
+    W_fwd = forward_inverse(F_new, jnp.where(fwd, damping, 1))
+    return jnp.where(fwd, W_fwd.astype(W.dtype), W_inv), opt_state, F_new

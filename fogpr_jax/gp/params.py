@@ -38,6 +38,11 @@ class GPParams(NamedTuple):
       sigma_n_min, sigma_n_max: bounds on the learned σ_n, in δp units (the model's output);
         the minimum keeps A = K + σ_n² I well conditioned (1e-3: the paper's fixed value). Both
         bounds need min ≤ max.
+      mean_damping: 0 (default): the GP's linear mean W is fitted as δp on δx. λ > 0: a forward
+        model δx ≈ Fᵀ δp is fitted instead (the command is exact, the feature change noisy:
+        unbiased under sensing noise) and W = (F Fᵀ + λ I)⁻¹ F, the damped inverse (gain at
+        most 1/(2√λ) along any direction; ``fogpr_jax.gp.mean.forward_inverse``). Units of
+        the model's (normalised) inputs and outputs.
     """
 
     sigma_rbf: float = 0.6
@@ -54,6 +59,7 @@ class GPParams(NamedTuple):
     sigma_rbf_max: float = 10.0
     sigma_n_min: float = 1e-3
     sigma_n_max: float = 1.0
+    mean_damping: float = 0.0
 
     def check(self, max_capacity: int | None = None) -> GPParams:
         """Refuse values no model can use; returns ``self``.
@@ -139,7 +145,7 @@ def validate(params: GPParams, *, max_capacity: int | None = None, kernel: bool 
     Args:
       params: a :class:`GPParams`.
       max_capacity: check ``1 <= capacity <= max_capacity`` (FO-GPR); None skips capacity.
-      kernel: check ``sigma_rbf > 0`` and ``sigma_n >= 0`` (finite).
+      kernel: check ``sigma_rbf > 0``, ``sigma_n >= 0`` and ``mean_damping >= 0`` (finite).
       hyper: check the learned-σ settings: ``0 < sigma_rbf_min <= sigma_rbf_max``,
         ``0 < sigma_n_min <= sigma_n_max``, ``hyper_every >= 0``, ``hyper_steps >= 0``.
 
@@ -156,6 +162,8 @@ def validate(params: GPParams, *, max_capacity: int | None = None, kernel: bool 
         _require("sigma_rbf", params.sigma_rbf, lambda v: finite(v) & (v > 0),
                  "a finite length scale > 0 (0 divides by zero in the RBF kernel)")
         _require("sigma_n", params.sigma_n, lambda v: finite(v) & (v >= 0), "a finite noise std >= 0")
+        _require("mean_damping", params.mean_damping, lambda v: finite(v) & (v >= 0),
+                 "a finite damping >= 0 (0: the inverse mean)")
     if max_capacity is not None:
         cap = int(max_capacity)
         _require("capacity", params.capacity, lambda v: (v == np.round(v)) & (v >= 1) & (v <= cap),

@@ -7,7 +7,7 @@ import optax
 import pytest
 
 from fogpr_jax import gp
-from fogpr_jax.gp.mean import mean_init, mean_step
+from fogpr_jax.gp.mean import forward_inverse, mean_init, mean_step
 
 
 def test_default_mean_equals_the_numpy_normalised_gradient_recurrence(stream):
@@ -90,3 +90,69 @@ def test_a_mean_on_the_leading_inputs_ignores_the_rest_in_fogpr_and_standard_gpr
         np.testing.assert_allclose(np.asarray(mean), ref, rtol=1e-6, atol=1e-8)
     with pytest.raises(ValueError, match=r"mean_inputs must be in \[0, dim_x=6\]"):
         gp.fogpr(max_capacity=4, dim_x=6, dim_y=6, mean_inputs=7)
+
+
+def test_the_forward_mean_equals_the_numpy_recurrence_and_its_damped_inverse(stream, oracle):
+    """mean_damping λ > 0: F by the normalised forward recurrence on (δp → δx), W its damped
+    inverse (F Fᵀ + λ I)⁻¹ F, and the prediction the GP's with that W, in both GP models."""
+    X, Y = stream(30, step=0.2)
+    X = X[:, :4]  # d = 4 features, p = 6 gripper coordinates (fewer features than commands)
+    lam, params = 0.05, gp.GPParams(mean_lr=0.3, capacity=40, mean_damping=0.05)
+    F = np.zeros((6, 4))
+    for dx, dp in zip(X, Y):
+        F = F + 0.3 * np.outer(dp, dx - F.T @ dp) / (1.0 + dp @ dp)
+    W = np.linalg.solve(F @ F.T + lam * np.eye(6), F)
+    q = X[3] * 0.7
+    for model in (gp.fogpr(max_capacity=40, dim_x=4, dim_y=6), gp.standard_gpr(max_points=40, dim_x=4, dim_y=6)):
+        s = jax.jit(lambda s: jax.lax.scan(lambda s, xy: (model.update(s, params, *xy), None), s, (X, Y))[0])(
+            model.init(params))
+        np.testing.assert_allclose(np.asarray(s.F), F, rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(np.asarray(s.W), W, rtol=1e-9, atol=1e-12)
+        ref, _, _ = oracle(s, params, q) if hasattr(s, "A_inv") else (None, None, None)
+        mean, _ = model.predict(s, params, q)
+        if ref is not None:
+            np.testing.assert_allclose(np.asarray(mean), ref, rtol=1e-6, atol=1e-8)
+    # λ = 0 keeps the inverse mean (δp on δx) and still learns F beside it
+    s = gp.fogpr(max_capacity=40, dim_x=4, dim_y=6).init(params._replace(mean_damping=0.0))
+    m = gp.fogpr(max_capacity=40, dim_x=4, dim_y=6)
+    for dx, dp in zip(X[:5], Y[:5]):
+        s = m.update(s, params._replace(mean_damping=0.0), dx, dp)
+    Wi = np.zeros((6, 4))
+    for dx, dp in zip(X[:5], Y[:5]):
+        Wi = Wi + 0.3 * np.outer(dp - Wi @ dx, dx) / (1.0 + dx @ dx)
+    np.testing.assert_allclose(np.asarray(s.W), Wi, rtol=1e-11, atol=1e-13)
+
+
+def test_the_forward_mean_is_unbiased_under_feature_noise_where_the_inverse_attenuates():
+    """δx = J δp + noise of the signal's size: the inverse fit of δp on δx shrinks towards
+    Jᵀ(J Jᵀ + σ² I)⁻¹ (gains cut by about half here); the forward fit's inverse recovers J⁻¹."""
+    rng = np.random.default_rng(3)
+    J = np.array([[1.0, 0.3, 0.0], [0.0, 1.2, -0.2], [0.1, 0.0, 0.8]])
+    dp = rng.normal(size=(3000, 3))
+    dx = dp @ J.T + 1.0 * rng.normal(size=(3000, 3))
+    model = gp.fogpr(max_capacity=5, dim_x=3, dim_y=3)
+
+    def final_W(damping):
+        params = gp.GPParams(mean_lr=0.005, capacity=5, sigma_n=0.5, mean_damping=damping)
+        step = jax.jit(lambda s, xy: (model.update(s, params, *xy), None))
+        return np.asarray(jax.lax.scan(step, model.init(params), (dx, dp))[0].W)
+
+    J_inv = np.linalg.inv(J)
+    err_fwd = np.linalg.norm(final_W(1e-4) - J_inv) / np.linalg.norm(J_inv)
+    err_inv = np.linalg.norm(final_W(0.0) - J_inv) / np.linalg.norm(J_inv)
+    shrunk = J.T @ np.linalg.inv(J @ J.T + np.eye(3))  # what least squares of δp on δx converges to
+    assert err_fwd < 0.15
+    assert err_inv > 0.45
+    np.testing.assert_allclose(final_W(0.0), shrunk, atol=0.08)
+
+
+def test_the_damped_inverse_bounds_every_gain_and_negative_damping_is_refused(rng):
+    F = rng.normal(size=(6, 135)) * np.logspace(-3, 1, 6)[:, None]  # singular values 1e-3 .. 10
+    for lam in (1e-3, 0.1, 1.0):
+        W = np.asarray(forward_inverse(F, lam))
+        s = np.linalg.svd(W, compute_uv=False)
+        assert s.max() <= 1 / (2 * np.sqrt(lam)) * (1 + 1e-9)
+        sF = np.linalg.svd(F, compute_uv=False)
+        np.testing.assert_allclose(np.sort(s), np.sort(sF / (sF**2 + lam)), rtol=1e-8)
+    with pytest.raises(ValueError, match="GPParams.mean_damping must be a finite damping >= 0"):
+        gp.fogpr(max_capacity=4, dim_x=2, dim_y=2).init(gp.GPParams(capacity=4, mean_damping=-0.1))
