@@ -28,6 +28,12 @@ model:
   hyper_every: 10
   # Normalised (NLMS) steps: bounded for 0 < rate < 2 at any feature size (fogpr_jax.gp.mean).
   mean_lr: 0.5
+  # The mean fitted forward (dx on dp: the command is exact, the feature change noisy) and
+  # inverted with this damping (fogpr_jax.gp.mean; 0: dp fitted on dx, attenuated by the noise).
+  # Tuning seeds 0-47 (benchmarks/results/mean_damping_tuning.json): 0.1 against 0, summed over
+  # the four non-folding tasks, +7 clean and +11 noisy successes (peg-in-hole stretchable
+  # +6 / +7); 0.03, 0.3 and 1 no better.
+  mean_damping: 0.1
   # Linear baseline (model.kind: linear): the best single rate over the tasks, normalised.
   normalized: true
   linear_lr: 0.3
