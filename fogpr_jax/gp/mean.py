@@ -77,8 +77,7 @@ def mean_step(optimizer, W, opt_state: Any, dx, dp, lr, normalize: bool = True, 
     Returns:
       (W_new, opt_state_new).
     """
-    if n_inputs is not None and n_inputs < dx.shape[-1]:
-        dx = jnp.where(jnp.arange(dx.shape[-1]) < n_inputs, dx, 0)
+    dx = _mask_inputs(dx, n_inputs)
     grad = jax.grad(mean_loss)(W, dx, dp)
     if normalize:
         grad = grad / (MEAN_EPS + jnp.dot(dx, dx)).astype(grad.dtype)
@@ -124,7 +123,8 @@ def mean_update(optimizer, W, opt_state, F, dx, dp, lr, damping, n_inputs: int |
 
     ``damping`` = 0: W by :func:`mean_step` (δp on δx). ``damping`` > 0: the forward model F by
     :func:`forward_step` and W = :func:`forward_inverse` (F, damping). F is learned either way
-    (one (p, d) product), so the choice vmaps.
+    (one (p, d) product), so the choice vmaps. The forward fit is always the normalised rule of
+    :func:`forward_step`; a custom ``optimizer`` drives the inverse fit only.
 
     Returns:
       (W_new, opt_state_new, F_new).
