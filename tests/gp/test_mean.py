@@ -108,15 +108,14 @@ def test_the_forward_mean_equals_the_numpy_recurrence_and_its_damped_inverse(str
             model.init(params))
         np.testing.assert_allclose(np.asarray(s.F), F, rtol=1e-11, atol=1e-13)
         np.testing.assert_allclose(np.asarray(s.W), W, rtol=1e-9, atol=1e-12)
-        ref, _, _ = oracle(s, params, q) if hasattr(s, "A_inv") else (None, None, None)
+        ref, _, _ = oracle(s, params, q)  # exact GP algebra with the state's X, Y and W
         mean, _ = model.predict(s, params, q)
-        if ref is not None:
-            np.testing.assert_allclose(np.asarray(mean), ref, rtol=1e-6, atol=1e-8)
-    # λ = 0 keeps the inverse mean (δp on δx) and still learns F beside it
-    s = gp.fogpr(max_capacity=40, dim_x=4, dim_y=6).init(params._replace(mean_damping=0.0))
-    m = gp.fogpr(max_capacity=40, dim_x=4, dim_y=6)
+        np.testing.assert_allclose(np.asarray(mean), ref, rtol=1e-6, atol=1e-8)
+    # λ = 0 keeps the inverse mean (δp on δx)
+    m, inverse = gp.fogpr(max_capacity=40, dim_x=4, dim_y=6), params._replace(mean_damping=0.0)
+    s = m.init(inverse)
     for dx, dp in zip(X[:5], Y[:5]):
-        s = m.update(s, params._replace(mean_damping=0.0), dx, dp)
+        s = m.update(s, inverse, dx, dp)
     Wi = np.zeros((6, 4))
     for dx, dp in zip(X[:5], Y[:5]):
         Wi = Wi + 0.3 * np.outer(dp - Wi @ dx, dx) / (1.0 + dx @ dx)
