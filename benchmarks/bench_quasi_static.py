@@ -9,7 +9,11 @@ sheet drag 2.5/s, 5 ms x 20). Step response: both grippers
 pushed 5 mm along x (peg: y, out of the fabric plane; strap/sheet: z) for 6 control steps, then
 held. ``follow`` = feature change in the first step / the change per step in steady motion
 (1 = quasi-static); ``residual`` = feature change two steps after the stop / the same (0 =
-quasi-static). Env-steps/s as ``bench_sim.py`` (``jit(scan(vmap(env.step)))``, best of 2).
+quasi-static). Hold drift: after the scene's scripted goal motion (``env.goal_actions``, seeds
+0-7, the motion that defines the goals), the grippers hold still for 100 control steps;
+``hold_drift`` = the largest ``||x(t) - x(0)||`` over the hold (feature units, the success
+error's; 0 = the object stays where the grippers left it), max and median over the seeds.
+Env-steps/s as ``bench_sim.py`` (``jit(scan(vmap(env.step)))``, best of 2).
 Numbers from a shared machine are noisy: rerun on a quiet one.
 """
 
@@ -56,6 +60,31 @@ def step_response(env, axis: int) -> dict:
     return {"follow": float(np.linalg.norm(dx[0]) / steady), "residual": float(np.linalg.norm(dx[7]) / steady)}
 
 
+def hold_drift(env, seeds=range(8), steps: int = 100) -> dict:
+    """Max/median over seeds of the largest feature change while the grippers hold after the goal motion."""
+    spec = features.make_spec(env.feature, **dict(env.feature_kwargs))
+    p = env.default_params()
+    ones = jnp.ones(env.n_feedback, bool)
+    hold = jnp.zeros((steps, env.n_grippers, 3), env.dtype)
+
+    @jax.jit
+    def drift(key):
+        def step(s, a):
+            s = env.step(s, p, a)
+            return s, features.compute(spec, env.true_feedback(s), ones)[0]
+
+        end, _ = jax.lax.scan(step, env.initial_state(), env.goal_actions(key, p))
+        x0 = features.compute(spec, env.true_feedback(end), ones)[0]
+        final, xs = jax.lax.scan(step, end, hold)
+        return jnp.max(jnp.linalg.norm(xs - x0, axis=-1)), final.failed
+
+    d = [drift(jax.random.PRNGKey(k)) for k in seeds]
+    v = np.array([float(a) for a, failed in d if not bool(failed)])
+    return {"hold_drift_max": float(v.max()) if v.size else None,
+            "hold_drift_median": float(np.median(v)) if v.size else None,
+            "hold_failed": int(sum(bool(f) for _, f in d))}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
@@ -65,17 +94,21 @@ def main(argv=None) -> int:
     T = 5 if args.quick else 10
     rows = []
     print(f"{'scene':26s} {'setting':7s} {'dt ms':>6s} {'sub':>4s} {'follow':>7s} {'resid':>6s} "
+          f"{'drift e-3':>9s} {'median':>7s} "
           + " ".join(f"{'B=' + str(b) + ' st/s':>11s}" for b in batches))
     for name, (axis, before, after) in SETTINGS.items():
         for label, ov in (("before", before), ("after", after)):
             env = sim.load(name, backend="c", **ov)
             r = dict(scene=name, setting=label, overrides=ov, timestep=env.config.timestep,
-                     substeps=env.config.substeps, drag=env.config.drag, **step_response(env, axis))
+                     substeps=env.config.substeps, drag=env.config.drag, **step_response(env, axis),
+                     **hold_drift(env, range(2) if args.quick else range(8)))
             for B in batches:
                 r[f"steps_per_s_B{B}"] = bench_sim.bench(env, B, T, reps=2)["steps_per_s"]
             rows.append(r)
+            dm, dmed = (f"{1e3 * r[k]:9.2f}" if r[k] is not None else f"{'-':>9s}"
+                        for k in ("hold_drift_max", "hold_drift_median"))
             print(f"{name:26s} {label:7s} {1e3 * r['timestep']:6.0f} {r['substeps']:4d} {r['follow']:7.2f} "
-                  f"{r['residual']:6.2f} " + " ".join(f"{r[f'steps_per_s_B{b}']:11.1f}" for b in batches), flush=True)
+                  f"{r['residual']:6.2f} {dm} {dmed[2:]} " + " ".join(f"{r[f'steps_per_s_B{b}']:11.1f}" for b in batches), flush=True)
     meta = {"quick": args.quick, "note": "shared 2-core machine; rerun on a quiet one"}
     out = write_json(args.out or out_path("quasi_static", args.quick), {"meta": meta, "rows": rows})
     print(f"saved {out}")
