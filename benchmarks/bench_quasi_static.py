@@ -42,13 +42,19 @@ SETTINGS = {
 }
 
 
-def step_response(env, axis: int) -> dict:
+def true_features(env):
+    """``state -> x``: the scene's features of its noise-free feedback points (all of them seen)."""
     spec = features.make_spec(env.feature, **dict(env.feature_kwargs))
+    ones = jnp.ones(env.n_feedback, bool)
+    return lambda s: features.compute(spec, env.true_feedback(s), ones)[0]
+
+
+def step_response(env, axis: int) -> dict:
     p = env.default_params()
     s = env.initial_state()
     step = jax.jit(env.step)
-    ones = jnp.ones(env.n_feedback, bool)
-    feat = lambda s: np.asarray(features.compute(spec, env.true_feedback(s), ones)[0])
+    x_of = true_features(env)
+    feat = lambda s: np.asarray(x_of(s))  # noqa: E731
     d = np.zeros((env.n_grippers, 3))
     d[:, axis] = 0.005
     xs = [feat(s)]
@@ -61,20 +67,20 @@ def step_response(env, axis: int) -> dict:
 
 
 def hold_drift(env, seeds=range(8), steps: int = 100) -> dict:
-    """Max/median over seeds of the largest feature change while the grippers hold after the goal motion."""
-    spec = features.make_spec(env.feature, **dict(env.feature_kwargs))
+    """Max/median over seeds of the largest feature change while the grippers hold after the goal
+    motion; worlds whose physics failed are left out and counted in ``hold_failed``."""
     p = env.default_params()
-    ones = jnp.ones(env.n_feedback, bool)
+    x_of = true_features(env)
     hold = jnp.zeros((steps, env.n_grippers, 3), env.dtype)
 
     @jax.jit
     def drift(key):
         def step(s, a):
             s = env.step(s, p, a)
-            return s, features.compute(spec, env.true_feedback(s), ones)[0]
+            return s, x_of(s)
 
         end, _ = jax.lax.scan(step, env.initial_state(), env.goal_actions(key, p))
-        x0 = features.compute(spec, env.true_feedback(end), ones)[0]
+        x0 = x_of(end)
         final, xs = jax.lax.scan(step, end, hold)
         return jnp.max(jnp.linalg.norm(xs - x0, axis=-1)), final.failed
 
@@ -105,10 +111,10 @@ def main(argv=None) -> int:
             for B in batches:
                 r[f"steps_per_s_B{B}"] = bench_sim.bench(env, B, T, reps=2)["steps_per_s"]
             rows.append(r)
-            dm, dmed = (f"{1e3 * r[k]:9.2f}" if r[k] is not None else f"{'-':>9s}"
-                        for k in ("hold_drift_max", "hold_drift_median"))
+            dm, dmed = (f"{1e3 * r[k]:{w}.2f}" if r[k] is not None else f"{'-':>{w}s}"
+                        for k, w in (("hold_drift_max", 9), ("hold_drift_median", 7)))
             print(f"{name:26s} {label:7s} {1e3 * r['timestep']:6.0f} {r['substeps']:4d} {r['follow']:7.2f} "
-                  f"{r['residual']:6.2f} {dm} {dmed[2:]} " + " ".join(f"{r[f'steps_per_s_B{b}']:11.1f}" for b in batches), flush=True)
+                  f"{r['residual']:6.2f} {dm} {dmed} " + " ".join(f"{r[f'steps_per_s_B{b}']:11.1f}" for b in batches), flush=True)
     meta = {"quick": args.quick, "note": "shared 2-core machine; rerun on a quiet one"}
     out = write_json(args.out or out_path("quasi_static", args.quick), {"meta": meta, "rows": rows})
     print(f"saved {out}")
