@@ -7,6 +7,7 @@
 # Usage: CASE_S=400 bash benchmarks/device/tune_cases.sh CASES OUT_DIR SEEDS
 #   CASES: one case per line, "NAME TASK [KEY=VALUE ...]" (each KEY=VALUE becomes --set KEY=VALUE),
 #   e.g. "P1 peg_in_hole_stretchable model.mean_damping=0.1"; writes OUT_DIR/NAME.json and .log.
+#   A "seeds=A-B" token on a line runs that case on those seeds instead of SEEDS.
 #   SEEDS: tuning seeds only (0-99), e.g. 0-7: 8 seeds x 300 steps x two conditions take ~250 s
 #   per process on an H200 host's cores with 16 processes at once.
 # A call brings back at most 8 files: tar the JSON into one (see benchmarks/device/README.md).
@@ -22,9 +23,12 @@ if ! timeout 150 python3 benchmarks/bench_physics_success.py --tasks peg_in_hole
 fi
 while read -r name task rest; do
   [ -z "${name:-}" ] && continue
-  args=(); for kv in $rest; do args+=(--set "$kv"); done
+  args=(); seeds=$SEEDS
+  for kv in $rest; do
+    case $kv in seeds=*) seeds=${kv#seeds=} ;; *) args+=(--set "$kv") ;; esac
+  done
   timeout "${CASE_S:-400}" python3 benchmarks/bench_physics_success.py --tasks "$task" --methods fogpr \
-    --seeds "$SEEDS" $EXTRA "${args[@]}" --out "$OUT/$name.json" > "$OUT/$name.log" 2>&1 &
+    --seeds "$seeds" $EXTRA "${args[@]}" --out "$OUT/$name.json" > "$OUT/$name.log" 2>&1 &
 done < "$CASES"
 wait
 grep -h "fogpr " "$OUT"/*.log
