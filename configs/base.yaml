@@ -55,6 +55,11 @@ controller:
   # A pair spans steps until the commands add up to 3 mm (one-step pairs near the goal are
   # the size of the sensing noise), at most max_learn_span steps.
   min_learn_step: 3.0e-3
+  # 30 (was 10): a slow drift under small commands (0.1-0.3 mm per step near the goal) is then
+  # learned instead of dropped. Tuning seeds 0-31, k/32 clean/noisy against 10: rolled towel
+  # 29/27 (29/27), plastic sheet 22/18 (21/17), peg-in-hole unstretchable 27/28 (25/24),
+  # stretchable 27/27 (26/28); benchmarks/results/learn_span_tuning.json.
+  max_learn_span: 30
   demo_steps: 0
   demo_scale: 0.5
   # Adaptive gain: eta is raised by up to max_boost where a step's command does less than it
