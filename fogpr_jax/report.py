@@ -81,6 +81,8 @@ METRICS: dict[str, tuple[str, str]] = {
     "n_saturated": ("steps per rollout", "commands cut to controller.max_speed"),
     "n_unmeasured": ("pairs per rollout", "spans dropped unlearned: an end frame had fewer than "
                      "controller.min_seen of its feedback points measured"),
+    "n_stall_explore": ("steps per rollout", "steps with a stall's extra exploration "
+                        "(controller.stall_explore)"),
     "gp_sigma_rbf": ("unitless", "the model's σ_RBF at the end (inputs in units of "
                      "controller.dx_scale; nan for models without it)"),
     "gp_sigma_n": ("unitless", "the model's σ_n at the end (outputs in units of "

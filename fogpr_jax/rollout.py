@@ -65,12 +65,14 @@ class Metrics(NamedTuple):
       stale_frac: mean fraction of feedback points the tracker could not vouch for (never seen
         or lost for more than ``tracker.max_age`` frames).
       track_rmse: RMS error of the tracked feedback points against the true ones [m].
-      n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated, n_unmeasured: the
+      n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated, n_unmeasured,
+      n_stall_explore: the
         controller's rescue counters (``fogpr_jax.control.ServoState``): steps with invalid
         features (zero command), non-finite commands zeroed, queries shrunk by the trust region,
         spans dropped unlearned (``max_learn_span`` steps without ``min_learn_step`` of motion),
         commands cut to ``max_speed``, spans dropped because an end frame had fewer than
-        ``controller.min_seen`` of its feedback points measured.
+        ``controller.min_seen`` of its feedback points measured, steps with a stall's extra
+        exploration (``controller.stall_explore``).
       gp_sigma_rbf, gp_sigma_n: the model's σ_RBF and σ_n at the end (learned online when
         ``model.hyper_every > 0``; NaN for models without them); gp_hyper_clamped: times an
         adapted value was clipped to its bounds.
@@ -96,6 +98,7 @@ class Metrics(NamedTuple):
     n_gated: jax.Array
     n_saturated: jax.Array
     n_unmeasured: jax.Array
+    n_stall_explore: jax.Array
     gp_sigma_rbf: jax.Array
     gp_sigma_n: jax.Array
     gp_hyper_clamped: jax.Array

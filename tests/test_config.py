@@ -109,6 +109,7 @@ def test_unknown_key_error_names_the_key_and_suggests_the_closest():
     ({"env": {"dropout_prob": 1.5}}, "env.dropout_prob", "[0, 1]"),
     ({"controller": {"gain_adapt": 2.0}}, "controller.gain_adapt", "[0, 1]"),
     ({"controller": {"max_boost": 0.5}}, "controller.max_boost", ">= 1"),
+    ({"controller": {"stall_explore": -1e-3}}, "controller.stall_explore", ">= 0"),
     ({"tracker": {"lost_command": -1.0}}, "tracker.lost_command", "[0, 1]"),
     ({"axes": {"controller.eta": []}}, "axes.controller.eta", "non-empty"),
     ({"axes": {"controller.eta": 0.5}}, "axes.controller.eta", "non-empty list"),

@@ -33,6 +33,12 @@ Robustness (every rescue is counted in the state, see :class:`ServoState`):
   ~0.6 mm change of a 5-point centroid per step); spanning several small steps keeps the
   signal above it. A span reaching ``max_learn_span`` steps without enough motion is dropped
   (``n_gated``).
+- *stall exploration*: the predictive variance says where the model has no data, not where
+  its data are wrong; a confident model whose commands do nothing (ĝ of the adaptive gain below
+  ``1 / max_boost``: a stall far from the goal) would explore nothing and learn nothing. There
+  the command gets extra noise of std ``stall_explore`` × clip(1 − max_boost ĝ, 0, 1) ×
+  min(1, ‖q‖), so that new pairs show the model the object's response
+  (``n_stall_explore``). 0 disables it.
 - invalid features (lost points, NaN) command zero and learn nothing (``n_invalid``); a
   non-finite command is zeroed (``n_nonfinite``); the speed cap counts ``n_saturated``.
 - *state input* (``servo(..., state_input=True)``, not in the paper): the model's input is
@@ -67,7 +73,8 @@ import jax.numpy as jnp
 __all__ = ["ControlParams", "ServoParams", "ServoState", "Controller", "servo", "COUNTERS"]
 
 # The rescue counters of ServoState (reported per rollout in fogpr_jax.rollout.Metrics).
-COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured")
+COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured",
+            "n_stall_explore")
 
 
 class ControlParams(NamedTuple):
@@ -105,6 +112,13 @@ class ControlParams(NamedTuple):
         commands do little or the wrong thing (ĝ near or below 0) is not pushed harder; near
         the goal, sensing noise biases ĝ up and the boost back to 1.
       max_boost: largest gain multiplier of the adaptive gain.
+      stall_explore: std (metres per coordinate) of the extra exploration of a stall, where the
+        commands achieve less than ``1 / max_boost`` of what they ask (ĝ of the adaptive gain,
+        which must be on): a confident model (small predictive variance, hence little
+        exploration) whose commands do nothing gets no new data and stays stuck. Scaled by
+        clip(1 - max_boost ĝ, 0, 1) and by min(1, ‖query‖) (near the goal the query is short and
+        the extra exploration with it); each step it is on counts in ``n_stall_explore``.
+        0 = off. Needs ``sample=True``.
       state_scale: unit of the state part of the model's input (``state_input``), as a multiple
         of ``dx_scale``: states this far apart (in feature units, ``state_scale * dx_scale``)
         are one RBF input unit apart, like two feature changes one ``dx_scale`` apart.
@@ -129,6 +143,7 @@ class ControlParams(NamedTuple):
     demo_scale: float = 0.5
     gain_adapt: float = 0.0
     max_boost: float = 3.0
+    stall_explore: float = 0.0
     min_seen: float = 0.0
     state_scale: float = 10.0
 
@@ -184,6 +199,7 @@ class ServoState(NamedTuple):
     n_gated: jax.Array
     n_saturated: jax.Array
     n_unmeasured: jax.Array
+    n_stall_explore: jax.Array
     anchor_seen: jax.Array
     x_last: jax.Array
     req_last: jax.Array
@@ -395,11 +411,18 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         mean = mean.astype(dtype) * cp.dp_scale
         var = jnp.maximum(jnp.asarray(var, dtype), 0.0)
         k_explore, k_warm = jax.random.split(key)
+        # A stall: the commands achieve less than 1/max_boost of what they ask (ĝ below the
+        # boost's taper), however confident the model is; exploration then scales with the
+        # shortfall and the query's length (ControlParams.stall_explore).
+        stall_w = jnp.where((beta > 0) & (prog_den > 0), jnp.clip(1.0 - max_boost * g_hat, 0.0, 1.0), 0.0)
+        stall_w = stall_w * jnp.minimum(1.0, q_norm) * (jnp.asarray(cp.stall_explore, dtype) > 0)
         if sample:
             noise = jax.random.normal(k_explore, (dim_y,), dtype)
-            dp = mean + cp.explore_scale * jnp.sqrt(var) * noise
+            std = cp.explore_scale * jnp.sqrt(var) + cp.stall_explore * stall_w
+            dp = mean + std * noise
         else:
             dp = mean
+            stall_w = jnp.zeros_like(stall_w)
         warm = jax.random.normal(k_warm, (dim_y,), dtype) * cp.warmup_scale
         dp = jnp.where(state.t < cp.warmup_steps, warm, dp)
         if dp_demo is not None:
@@ -425,6 +448,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             n_gated=state.n_gated + one(gated),
             n_saturated=state.n_saturated + one(valid & saturated),
             n_unmeasured=state.n_unmeasured + one(unmeasured),
+            n_stall_explore=state.n_stall_explore + one(valid & ~scripted & (stall_w > 0)),
             anchor_seen=jnp.where(re_anchor, measured, state.anchor_seen),
             x_last=jnp.where(valid, x, state.x_last),
             req_last=jnp.where(valid & finite & ~saturated & ~scripted, q, 0.0),

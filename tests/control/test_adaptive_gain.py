@@ -107,3 +107,45 @@ def test_a_per_feature_dx_scale_is_the_scalar_one_on_weighted_features():
     assert float(jnp.max(jnp.abs(dp_w))) > 1e-3 and float(jnp.max(boost_w)) > 1.0  # it moved and boosted
     np.testing.assert_allclose(dp_w, dp_s, atol=1e-10)
     np.testing.assert_allclose(boost_w, boost_s, rtol=1e-9)
+
+
+def _stalled(stall_explore, g=0.0, steps=60):
+    """A frozen model predicting g times the exact inverse of x += 2 dp, with exploration."""
+    model = _scaled_inverse(g)
+    model.predict = lambda s, p, q, c=g * DXS / (DPS * 2.0): (c * q, jnp.full((), 0.01, q.dtype))
+    c = servo(model, 2, sample=True)
+    p = ServoParams(gp=None, ctrl=ControlParams(eta=0.3, dx_scale=DXS, dp_scale=DPS, max_speed=1.0,
+                                                gain_adapt=0.2, explore_scale=5e-4,
+                                                stall_explore=stall_explore))
+    goal = jnp.asarray([0.05, 0.0, -0.02, 0.01, 0.03, 0.0])
+
+    def body(carry, key):
+        s, x = carry
+        s, dp = c.step(s, p, x, goal, key)
+        return (s, x + 2.0 * dp), dp
+
+    (s, _), dp = jax.lax.scan(body, (c.init(p), jnp.zeros(DX)), jax.random.split(jax.random.key(2), steps))
+    return np.asarray(dp), s
+
+
+def test_a_stall_is_explored_and_counted():
+    # A model that is confident (variance 0.01) and commands nothing: its own exploration is
+    # 5e-4 * 0.1 = 50 µm per coordinate, far from the goal (|query| > 1), so the stall's extra
+    # exploration (std stall_explore) takes over once the progress estimate has seen the stall.
+    dp0, s0 = _stalled(0.0)
+    dp, s = _stalled(2e-3)
+    assert int(s0.n_stall_explore) == 0
+    np.testing.assert_allclose(np.std(dp0[5:]), 5e-5, rtol=0.3)
+    # progress exactly 0 from the first step: full weight while the query stays longer than 1
+    # (the exploration moves x, so the progress estimate is noisy: std within 30 %)
+    assert int(s.n_stall_explore) >= 55
+    np.testing.assert_allclose(np.std(dp[5:]), 2e-3 + 5e-5, rtol=0.3)
+
+
+def test_no_stall_exploration_where_the_commands_do_what_they_ask():
+    # An exact model: the progress ratio is 1 (>= 1/max_boost), so the extra exploration is off
+    # and the commands are those of stall_explore = 0 exactly.
+    dp0, s0 = _stalled(0.0, g=1.0, steps=30)
+    dp, s = _stalled(2e-3, g=1.0, steps=30)
+    assert int(s.n_stall_explore) == 0
+    np.testing.assert_array_equal(dp, dp0)
