@@ -70,12 +70,11 @@ controller:
   max_boost: 3.0
   # Stall exploration (fogpr_jax.control.servo): extra exploration, up to this std (m per
   # coordinate), where the commands achieve less than 1/max_boost of what they ask however
-  # confident the model (counted in n_stall_explore). Off in the base set until every report
-  # row is rerun with it (the linear baseline gains more from it: README). At 3e-3, tuning
-  # seeds 0-47 (rolled towel, stretchable peg: 16-47), the four non-folding tasks, k/160
-  # clean/noisy: 143/151 against 131/143; FO-GPR on the report seeds: 119/107 against 105/106
-  # (benchmarks/results/stall_explore_tuning.json, README).
-  stall_explore: 0.0
+  # confident the model (counted in n_stall_explore). At 3e-3, tuning seeds 0-47 (rolled
+  # towel, stretchable peg: 16-47), the four non-folding tasks, k/160 clean/noisy: 143/151
+  # against 131/143 with it off; on the report seeds every method gains (README;
+  # benchmarks/results/stall_explore_tuning.json, physics_success_base.json).
+  stall_explore: 3.0e-3
   # Learn only between frames with this fraction of the points measured (0: from estimates
   # too). Tried at 0.9: peg-in-hole unstretchable noisy 1/8 (fewer pairs, no better ones).
   min_seen: 0.0
