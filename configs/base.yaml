@@ -75,6 +75,8 @@ controller:
   # against 131/143 with it off; on the report seeds every method gains (README;
   # benchmarks/results/stall_explore_tuning.json, physics_success_base.json).
   stall_explore: 3.0e-3
+  # ... faded by min(1, |query|)^stall_fade toward the goal (1: in proportion to the query).
+  stall_fade: 1.0
   # Learn only between frames with this fraction of the points measured (0: from estimates
   # too). Tried at 0.9: peg-in-hole unstretchable noisy 1/8 (fewer pairs, no better ones).
   min_seen: 0.0

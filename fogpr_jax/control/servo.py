@@ -116,9 +116,11 @@ class ControlParams(NamedTuple):
         commands achieve less than ``1 / max_boost`` of what they ask (ĝ of the adaptive gain,
         which must be on): a confident model (small predictive variance, hence little
         exploration) whose commands do nothing gets no new data and stays stuck. Scaled by
-        clip(1 - max_boost ĝ, 0, 1) and by min(1, ‖query‖) (near the goal the query is short and
-        the extra exploration with it); each step it is on counts in ``n_stall_explore``.
-        0 = off. Needs ``sample=True``.
+        clip(1 - max_boost ĝ, 0, 1) and by min(1, ‖query‖)^stall_fade (near the goal the query
+        is short and the extra exploration with it); each step it is on counts in
+        ``n_stall_explore``. 0 = off. Needs ``sample=True``.
+      stall_fade: exponent of the stall exploration's fade with the query's length (1: in
+        proportion to it; 2: as its square, so that it dies out faster near the goal).
       state_scale: unit of the state part of the model's input (``state_input``), as a multiple
         of ``dx_scale``: states this far apart (in feature units, ``state_scale * dx_scale``)
         are one RBF input unit apart, like two feature changes one ``dx_scale`` apart.
@@ -144,6 +146,7 @@ class ControlParams(NamedTuple):
     gain_adapt: float = 0.0
     max_boost: float = 3.0
     stall_explore: float = 0.0
+    stall_fade: float = 1.0
     min_seen: float = 0.0
     state_scale: float = 10.0
 
@@ -415,7 +418,9 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         # boost's taper), however confident the model is; exploration then scales with the
         # shortfall and the query's length (ControlParams.stall_explore).
         stall_w = jnp.where((beta > 0) & (prog_den > 0), jnp.clip(1.0 - max_boost * g_hat, 0.0, 1.0), 0.0)
-        stall_w = stall_w * jnp.minimum(1.0, q_norm) * (jnp.asarray(cp.stall_explore, dtype) > 0)
+        fade = jnp.minimum(1.0, q_norm)
+        fade = jnp.where(jnp.asarray(cp.stall_fade) == 1, fade, fade ** jnp.asarray(cp.stall_fade, dtype))
+        stall_w = stall_w * fade * (jnp.asarray(cp.stall_explore, dtype) > 0)
         if sample:
             noise = jax.random.normal(k_explore, (dim_y,), dtype)
             std = cp.explore_scale * jnp.sqrt(var) + cp.stall_explore * stall_w

@@ -109,20 +109,21 @@ def test_a_per_feature_dx_scale_is_the_scalar_one_on_weighted_features():
     np.testing.assert_allclose(boost_w, boost_s, rtol=1e-9)
 
 
-def _stalled(stall_explore, g=0.0, steps=60):
-    """A frozen model predicting g times the exact inverse of x += 2 dp, with exploration."""
+def _stalled(stall_explore, g=0.0, steps=60, goal_scale=1.0, stall_fade=1.0, plant=2.0):
+    """A frozen model predicting g times the exact inverse of x += 2 dp (the plant: x +=
+    plant dp), with exploration."""
     model = _scaled_inverse(g)
     model.predict = lambda s, p, q, c=g * DXS / (DPS * 2.0): (c * q, jnp.full((), 0.01, q.dtype))
     c = servo(model, 2, sample=True)
     p = ServoParams(gp=None, ctrl=ControlParams(eta=0.3, dx_scale=DXS, dp_scale=DPS, max_speed=1.0,
                                                 gain_adapt=0.2, explore_scale=5e-4,
-                                                stall_explore=stall_explore))
-    goal = jnp.asarray([0.05, 0.0, -0.02, 0.01, 0.03, 0.0])
+                                                stall_explore=stall_explore, stall_fade=stall_fade))
+    goal = goal_scale * jnp.asarray([0.05, 0.0, -0.02, 0.01, 0.03, 0.0])
 
     def body(carry, key):
         s, x = carry
         s, dp = c.step(s, p, x, goal, key)
-        return (s, x + 2.0 * dp), dp
+        return (s, x + plant * dp), dp
 
     (s, _), dp = jax.lax.scan(body, (c.init(p), jnp.zeros(DX)), jax.random.split(jax.random.key(2), steps))
     return np.asarray(dp), s
@@ -140,6 +141,19 @@ def test_a_stall_is_explored_and_counted():
     # (the exploration moves x, so the progress estimate is noisy: std within 30 %)
     assert int(s.n_stall_explore) >= 55
     np.testing.assert_allclose(np.std(dp[5:]), 2e-3 + 5e-5, rtol=0.3)
+
+
+def test_the_stall_exploration_fades_with_the_query_as_its_power():
+    # A stall near the goal: nothing moves (plant 0), so the progress ratio is exactly 0 and the
+    # query stays at |q| = 0.3 |goal| / dx_scale < 1: the command's std is the model's own
+    # 5e-4 * sqrt(0.01) plus stall_explore * |q|^stall_fade.
+    goal = 0.05 * jnp.asarray([0.05, 0.0, -0.02, 0.01, 0.03, 0.0])
+    q = 0.3 * float(jnp.linalg.norm(goal)) / DXS
+    assert 0.1 < q < 0.5
+    for fade in (1.0, 2.0):
+        dp, s = _stalled(2e-3, goal_scale=0.05, stall_fade=fade, plant=0.0)
+        assert int(s.n_stall_explore) >= 55
+        np.testing.assert_allclose(np.std(dp[5:]), 5e-5 + 2e-3 * q**fade, rtol=0.12)
 
 
 def test_no_stall_exploration_where_the_commands_do_what_they_ask():
