@@ -68,6 +68,8 @@ METRICS: dict[str, tuple[str, str]] = {
     "sim_failed": ("fraction of rollouts", "the physics became non-finite and was frozen"),
     "n_floored": ("steps per rollout", "commands stopped at the scene's floor (a gripper would "
                   "have gone into the table)"),
+    "n_gapped": ("steps per rollout", "commands cut at the scene's gripper_min_gap (the grippers "
+                 "would have come closer)"),
     "gp_guard": ("count per rollout", "numerical recoveries in the model (pivot/Schur guards)"),
     "gp_skipped": ("count per rollout", "observations the model skipped (non-finite input)"),
     "lost_frac": ("fraction of points", "feedback points the sensor lost, mean over steps"),

@@ -59,6 +59,8 @@ class Metrics(NamedTuple):
       sim_failed: the scene became non-finite and was frozen.
       n_floored: steps on which a command was stopped at the scene's floor (a gripper would
         have gone into the table; 0 for scenes without one).
+      n_gapped: steps on which a command was cut at the scene's ``gripper_min_gap`` (the
+        grippers would have come closer; 0 for scenes without one).
       gp_guard: numerical recoveries in the model (pivot/Schur guards).
       gp_skipped: observations the model skipped (non-finite input).
       lost_frac: mean fraction of feedback points the sensor lost over the episode.
@@ -87,6 +89,7 @@ class Metrics(NamedTuple):
     effort: jax.Array
     sim_failed: jax.Array
     n_floored: jax.Array
+    n_gapped: jax.Array
     gp_guard: jax.Array
     gp_skipped: jax.Array
     lost_frac: jax.Array
@@ -307,6 +310,7 @@ def make_rollout(
             effort=carry.effort,
             sim_failed=carry.env.failed,
             n_floored=jnp.asarray(getattr(carry.env, "n_floored", 0), jnp.int32),
+            n_gapped=jnp.asarray(getattr(carry.env, "n_gapped", 0), jnp.int32),
             gp_guard=jnp.asarray(ms.n_guard, jnp.int32),
             gp_skipped=jnp.asarray(ms.n_skipped, jnp.int32),
             lost_frac=carry.lost / n_steps,

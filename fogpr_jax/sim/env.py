@@ -117,6 +117,8 @@ class EnvState(NamedTuple):
       failed: () bool, the world went non-finite / unstable and is frozen.
       n_floored: () int32, steps on which a command was cut at the scene's ``gripper_floor``
         (a gripper would have gone into the table).
+      n_gapped: () int32, steps on which a command was cut at the scene's ``gripper_min_gap``
+        (the grippers would have come closer than it).
     """
 
     physics: jax.Array
@@ -126,6 +128,29 @@ class EnvState(NamedTuple):
     t: jax.Array
     failed: jax.Array
     n_floored: jax.Array
+    n_gapped: jax.Array
+
+
+def _keep_gap(grippers: jax.Array, dp: jax.Array, min_gap: float) -> tuple[jax.Array, jax.Array]:
+    """Cut two grippers' moves so that they come no closer than ``min_gap`` [m].
+
+    Along the line between them (u, from gripper 0 to gripper 1) each gripper's approach is
+    a_0 = max(dp_0·u, 0) and a_1 = max(−dp_1·u, 0); the pair may close by the room left,
+    max(‖g_1 − g_0‖ − min_gap, 0), plus what either moves away. Where the approach exceeds
+    that, both approaches shrink by the same factor; every other part of the moves stands, so
+    no gripper moves farther than it was told. Returns the moves and whether they were cut.
+    """
+    rel = grippers[1] - grippers[0]
+    dist = jnp.linalg.norm(rel)
+    u = rel / jnp.maximum(dist, 1e-12)
+    along = dp @ u
+    approach = jnp.maximum(along[0], 0.0) + jnp.maximum(-along[1], 0.0)
+    room = jnp.maximum(dist - min_gap, 0.0) + jnp.maximum(-along[0], 0.0) + jnp.maximum(along[1], 0.0)
+    cut = approach > room
+    keep = jnp.where(cut, room / jnp.maximum(approach, 1e-30), 1.0)
+    a = jnp.stack([jnp.maximum(along[0], 0.0), jnp.minimum(along[1], 0.0)])
+    new = dp - ((1.0 - keep) * a)[:, None] * u
+    return jnp.where(cut, new, dp), cut
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -268,6 +293,9 @@ class Env:
         dp = dp.astype(self.dtype)
         n = jnp.linalg.norm(dp, axis=-1, keepdims=True)
         dp = dp * jnp.minimum(1.0, self.max_step / jnp.maximum(n, 1e-12))
+        gapped = jnp.zeros((), bool)
+        if self.config.gripper_min_gap is not None and self.n_grippers == 2:
+            dp, gapped = _keep_gap(state.grippers, dp, self.config.gripper_min_gap)
         floored = jnp.zeros((), bool)
         if self.config.gripper_floor is not None:
             # The table stops a gripper: no lower than the floor (the rest of the move stands).
@@ -290,6 +318,7 @@ class Env:
             t=state.t + 1,
             failed=~ok,
             n_floored=state.n_floored + floored.astype(jnp.int32),
+            n_gapped=state.n_gapped + gapped.astype(jnp.int32),
         )
 
     def points(self, state: EnvState) -> jax.Array:
@@ -352,6 +381,7 @@ class Env:
             t=jnp.zeros((), jnp.int32),
             failed=jnp.zeros((), bool),
             n_floored=jnp.zeros((), jnp.int32),
+            n_gapped=jnp.zeros((), jnp.int32),
         )
         return s._replace(goal_points=self.points(s)[jnp.asarray(self.feedback_idx)])
 

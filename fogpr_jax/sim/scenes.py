@@ -87,6 +87,10 @@ class SceneConfig:
       gripper_floor: lowest height [m] a gripper is taken to (the table's top is z = 0 in every
         scene and a robot cannot pass through it); a command that would take a gripper lower
         stops it there (``EnvState.n_floored`` counts those steps). ``None``: no floor.
+      gripper_min_gap: closest distance [m] the two grippers are taken to (the simulated arms
+        pass through each other, a robot's do not); a command that would bring them closer
+        loses the part of each gripper's move toward the other that goes past it
+        (``EnvState.n_gapped`` counts those steps). ``None``: no bound.
       settle_time: seconds of physics (grippers still) that give the reset state.
       drag: air drag per unit mass [1/s]: each flex vertex of mass m_i feels f = -drag·m_i·v
         (written into its slide joints' ``dof_damping``, a model field, so the C and Warp
@@ -127,6 +131,7 @@ class SceneConfig:
     feature_weights: tuple = ()
     friction: float = 0.5
     gripper_floor: float | None = 0.005
+    gripper_min_gap: float | None = None
     settle_time: float = 1.0
     feature: str = ""
     success_tol: float = registry.METRIC_TOL

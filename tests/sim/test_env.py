@@ -352,3 +352,53 @@ def test_the_table_stops_a_gripper_at_the_floor_and_the_steps_are_counted(small_
     for _ in range(4):
         s = free.step(s, free.default_params(), down)
     assert float(s.grippers[0, 2]) < floor and int(s.n_floored) == 0
+
+
+def test_gap_bound_cuts_only_the_approach_past_it():
+    # Random pairs of moves against the rule's own algebra: no gripper moves farther than it
+    # was told, the part of each move off the line between them stands, a cut pair closes to
+    # the bound along that line, an uncut pair is left bit for bit.
+    from fogpr_jax.sim.env import _keep_gap
+
+    rng = np.random.default_rng(0)
+    min_gap, n_cut = 0.15, 0
+    for _ in range(200):
+        g = rng.normal(size=(2, 3)) * 0.1
+        dist = np.linalg.norm(g[1] - g[0])
+        dp = rng.normal(size=(2, 3)) * 0.03
+        new, cut = _keep_gap(jnp.asarray(g), jnp.asarray(dp), min_gap)
+        new, cut = np.asarray(new), bool(cut)
+        u = (g[1] - g[0]) / dist
+        assert np.all(np.linalg.norm(new, axis=1) <= np.linalg.norm(dp, axis=1) + 1e-15)
+        off = lambda v: v - np.outer(v @ u, u)  # noqa: E731
+        np.testing.assert_allclose(off(new), off(dp), atol=1e-15)
+        closing = lambda v: v[0] @ u - v[1] @ u  # noqa: E731
+        if cut:
+            n_cut += 1
+            np.testing.assert_allclose(closing(new), max(dist - min_gap, 0.0), atol=1e-14)
+        else:
+            np.testing.assert_array_equal(new, dp)
+            assert closing(dp) <= max(dist - min_gap, 0.0) + 1e-15
+    assert 20 < n_cut < 180
+
+
+def test_the_grippers_stop_at_the_gap_bound_and_the_steps_are_counted(small):
+    kw = small("plastic_sheet")
+    free = sim.load("plastic_sheet", backend="c", **kw)
+    s = free.initial_state()
+    gap0 = float(jnp.linalg.norm(s.grippers[1] - s.grippers[0]))
+    bound = gap0 - 0.012
+    env = sim.load("plastic_sheet", backend="c", gripper_min_gap=bound, **kw)
+    u = (s.grippers[1] - s.grippers[0]) / gap0
+    toward = jnp.stack([u * 0.004, -u * 0.004 + jnp.asarray([0.0, 0.0, 0.002])])
+    sb, sf = env.initial_state(), s
+    for _ in range(4):
+        sb = env.step(sb, env.default_params(), toward)
+        sf = free.step(sf, free.default_params(), toward)
+    gap_b = float(jnp.linalg.norm(sb.grippers[1] - sb.grippers[0]))
+    gap_f = float(jnp.linalg.norm(sf.grippers[1] - sf.grippers[0]))
+    assert gap_f < gap0 - 0.03 and int(sf.n_gapped) == 0  # 8 mm per step closer without it
+    assert bound - 1e-4 <= gap_b <= bound + 1e-3  # at the bound (the lift adds ~1e-4)
+    assert int(sb.n_gapped) == 3  # steps 2-4 were cut, the first fitted
+    # The lift stands, up to the cut's share of it once the line between the grippers tilts.
+    np.testing.assert_allclose(sb.grippers[1, 2] - s.grippers[1, 2], 4 * 0.002, atol=5e-4)
