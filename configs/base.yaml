@@ -76,6 +76,8 @@ controller:
   # benchmarks/results/stall_explore_tuning.json, physics_success_base.json).
   stall_explore: 3.0e-3
   # ... faded by min(1, |query|)^stall_fade toward the goal (1: in proportion to the query).
+  # 2 (dying out faster near the goal, where the sheet's commands random-walk): the same
+  # tuning seeds, k/160 clean/noisy, 145/145 against 143/151.
   stall_fade: 1.0
   # Learn only between frames with this fraction of the points measured (0: from estimates
   # too). Tried at 0.9: peg-in-hole unstretchable noisy 1/8 (fewer pairs, no better ones).

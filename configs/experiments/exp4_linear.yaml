@@ -9,8 +9,6 @@ output: {traces: true, trace_stride: 5}
 controller:
   warmup_steps: 10       # the linear model's Jacobian starts at zero: random moves first
   mirror: true           # the rolled towel is redundant (4 from 6); harmless for a linear map
-model:
-  linear_lr: 0.1
 axes:
   task: [rolled_towel, peg_in_hole_stretchable]
   model.kind: [fogpr, linear]
