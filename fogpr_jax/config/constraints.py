@@ -59,8 +59,8 @@ for _k in ("model.sigma_rbf", "model.sigma_n", "controller.eta",
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",
            "controller.max_query", "controller.min_learn_step", "controller.demo_steps",
            "controller.demo_scale", "controller.stall_explore", "controller.stall_fade",
-           "env.noise_std", "env.dropout_burst", "model.mean_lr", "model.mean_damping", "model.linear_lr",
-           "model.linear_eps", "tracker.max_age"):
+           "env.noise_std", "env.dropout_burst", "model.mean_lr", "model.mean_damping",
+           "model.linear_lr", "model.linear_eps", "tracker.max_age"):
     register_constraint(_k, nonnegative)
 register_constraint("env.dropout_prob", probability)
 for _k in ("controller.gain_adapt", "controller.min_seen", "tracker.lost_command"):

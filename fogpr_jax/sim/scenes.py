@@ -180,8 +180,12 @@ _DEFAULTS = {
         young=2e8, poisson=0.35, thickness=5e-4, damping=1e-3, grasp="short_edges",
         n_feedback=25,
         goal_bias=((0.05, 0.0, 0.0), (-0.05, 0.0, 0.0)),
-        # As the rolled towel: 36 % -> ~80 % of a push within its control step, same cost.
-        drag=2.5, timestep=0.005,
+        # As the rolled towel (0.1 s control steps, light drag: 36 % -> ~80 % of a push within
+        # its control step), but in 2.5 ms physics steps: at 5 ms the bent sheet held still
+        # kept swinging by itself (centroid x ±2-4 mm at a period of 3-4 control steps for 20 s
+        # in closed loop, the grippers still), a self-sustained oscillation of the integrator
+        # that no controller could hold within 5 mm; at 2.5 ms it settles (tests/sim/test_env.py).
+        drag=2.5, timestep=0.0025, substeps=40,
     ),
     # Hanging fabric held at its top corners; two hole points near the bottom edge.
     # Quasi-static settings: the fabric (L ≈ 0.24 m) swings with sqrt(g/L) ≈ 6.4 rad/s, so

@@ -402,3 +402,22 @@ def test_the_grippers_stop_at_the_gap_bound_and_the_steps_are_counted(small):
     assert int(sb.n_gapped) == 3  # steps 2-4 were cut, the first fitted
     # The lift stands, up to the cut's share of it once the line between the grippers tilts.
     np.testing.assert_allclose(sb.grippers[1, 2] - s.grippers[1, 2], 4 * 0.002, atol=5e-4)
+
+
+def test_the_plastic_sheet_held_still_comes_to_rest():
+    # The full-size sheet bent 10 cm and then held still must settle: at 5 ms physics steps it
+    # kept swinging by itself (centroid x std 0.13 mm over 10 s, not decaying; in closed loop
+    # up to 2 mm with the grippers still), a self-sustained oscillation of the integrator, not
+    # of the sheet. The scene's 2.5 ms x 40 (the same 0.1 s control step) settles it.
+    env = sim.load("plastic_sheet", backend="c")
+    step = jax.jit(lambda s, a: env.step(s, env.default_params(), a))
+    s = env.initial_state()
+    bend = jnp.asarray([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]]) / 20
+    cen = []
+    for t in range(150):
+        s = step(s, bend if t < 20 else jnp.zeros((2, 3)))
+        cen.append(np.asarray(env.true_feedback(s)).mean(0))
+    cen = np.asarray(cen)
+    assert not bool(s.failed)
+    assert float(np.std(cen[100:, 0])) < 2e-5  # m
+    assert float(np.max(np.abs(np.diff(cen[100:], axis=0)))) < 2e-5
