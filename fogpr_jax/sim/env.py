@@ -144,13 +144,13 @@ def _keep_gap(grippers: jax.Array, dp: jax.Array, min_gap: float) -> tuple[jax.A
     dist = jnp.linalg.norm(rel)
     u = rel / jnp.maximum(dist, 1e-12)
     along = dp @ u
-    approach = jnp.maximum(along[0], 0.0) + jnp.maximum(-along[1], 0.0)
-    room = jnp.maximum(dist - min_gap, 0.0) + jnp.maximum(-along[0], 0.0) + jnp.maximum(along[1], 0.0)
+    # each gripper's move toward the other, signed along u (gripper 1 approaches along -u)
+    a = jnp.stack([jnp.maximum(along[0], 0.0), jnp.minimum(along[1], 0.0)])
+    approach = a[0] - a[1]
+    room = jnp.maximum(dist - min_gap, 0.0) + (a[0] - along[0]) + (along[1] - a[1])
     cut = approach > room
     keep = jnp.where(cut, room / jnp.maximum(approach, 1e-30), 1.0)
-    a = jnp.stack([jnp.maximum(along[0], 0.0), jnp.minimum(along[1], 0.0)])
-    new = dp - ((1.0 - keep) * a)[:, None] * u
-    return jnp.where(cut, new, dp), cut
+    return dp - ((1.0 - keep) * a)[:, None] * u, cut
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
