@@ -72,7 +72,7 @@ controller:
   # coordinate), where the commands achieve less than 1/max_boost of what they ask however
   # confident the model (counted in n_stall_explore). At 3e-3, tuning seeds 0-47 (rolled
   # towel, stretchable peg: 16-47), the four non-folding tasks, k/160 clean/noisy: 143/151
-  # against 131/143 with it off; on the report seeds every method gains (README;
+  # against 131/143 with it off; on the report seeds every method gains in sum (README;
   # benchmarks/results/stall_explore_tuning.json, physics_success_base.json).
   stall_explore: 3.0e-3
   # ... faded by min(1, |query|)^stall_fade toward the goal (1: in proportion to the query).
