@@ -297,9 +297,13 @@ def _spec(task, n):
 
 
 def _scene_points(task):
-    """Feedback points of the task's scene (sim/scenes.py): n_feedback, or every vertex."""
+    """Feedback points of the task's scene (sim/scenes.py): n_feedback; towel folding's row is the
+    paper's 135-D histogram (``_spec``) of every vertex of its towel (the scene's own feature is
+    three flap points)."""
     name = "peg_in_hole_stretchable" if task == "peg_in_hole" else task
     cfg = scenes.default_config(name)
+    if task == "towel_folding":
+        return int(np.prod(cfg.count))
     return int(cfg.n_feedback or np.prod(cfg.count))
 
 

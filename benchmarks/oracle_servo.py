@@ -11,7 +11,8 @@ coordinate from the same state, noise-free points) and commands the damped least
 capped at the base config's max_speed. A task the oracle does not solve is not a learning
 problem: its feature error has local minima in gripper space (or its goal is reached only along
 the scripted path), and no model of the same map does better. The goals are the rollouts' (same
-seed, same key split), the scene, the YuMi and the tolerance are the task config's.
+seed, same key split), the scene, the YuMi, the tolerance and the demonstration are the task
+config's (towel folding: the demonstration's moves first, then the servo's steps).
 
 Rows: success k/n (error below the tolerance for the last 10 steps), median final/initial
 error, median final error, the median distance of the grippers from where the scripted goal
@@ -55,10 +56,20 @@ def run_task(task: str, seeds, steps: int, eta: float, eps: float, damping: floa
     def feat(points):
         return features_lib.compute(spec, points, jnp.ones((n_fb,), bool))[0]
 
+    # The task's demonstration first, as the rollouts command it (fogpr_jax.rollout): its own
+    # key's scripted motion mixed with the goal's by demo_goal, demo_scale of it over demo_steps.
+    n_demo = int(p.ctrl.demo_steps)
+    w, scale = float(p.ctrl.demo_goal), float(p.ctrl.demo_scale)
+
     def one(seed_key):
-        k_reset = jax.random.split(seed_key, 4)[0]  # the rollout's goal key (fogpr_jax.rollout)
+        k_reset, _, _, k_demo = jax.random.split(seed_key, 4)  # the rollout's keys
+        move = None
+        if n_demo:
+            total = lambda k: jnp.sum(env.goal_actions(k, p.env), axis=0)  # noqa: E731
+            move = scale * ((1 - w) * total(k_demo) + w * total(k_reset)) / n_demo
         return oracle.oracle_rollout(env, feat, p.env, k_reset, steps, eta=eta, eps=eps,
-                                     damping=damping, max_speed=max_speed)
+                                     damping=damping, max_speed=max_speed, demo_steps=n_demo,
+                                     demo_move=move)
 
     keys = jax.vmap(jax.random.key)(np.asarray(seeds))
     t0 = time.perf_counter()
@@ -71,6 +82,7 @@ def run_task(task: str, seeds, steps: int, eta: float, eps: float, damping: floa
     return {
         "task": task, "seeds": f"{seeds[0]}-{seeds[-1]}", "n": len(seeds), "steps": steps,
         "robot": bool(cfg.get("robot", False)), "tol": tol, "eta": eta, "eps": eps, "damping": damping,
+        "demo_steps": n_demo, "demo_scale": scale, "demo_goal": w, "feature": env.feature,
         "max_speed": max_speed, "successes": int(ok.sum()),
         "ratio_median": float(np.median(err[:, -1] / np.maximum(e0, 1e-12))),
         "final_error_median": float(np.median(err[:, -1])),

@@ -62,6 +62,7 @@ controller:
   max_learn_span: 30
   demo_steps: 0
   demo_scale: 0.5
+  demo_goal: 0.0
   # Adaptive gain: eta is raised by up to max_boost where a step's command does less than it
   # asked of the features (an inverse model fitted to noisy feature changes is attenuated);
   # tapers back to 1 where the commands do little or the wrong thing. Tuning seeds 0-7:

@@ -12,9 +12,10 @@ Each control step::
 
 During the first ``ctrl.demo_steps`` steps the command is a scripted demonstration (the scene's
 scripted goal motion with an independent key, scaled by ``ctrl.demo_scale``: a move toward a fold
-of the same kind as the goal's, not toward the goal itself), as the paper moved the robot by hand
-at the start; the controller learns from those moves. Scenes without a scripted motion (the
-synthetic rope) ignore it.
+of the same kind as the goal's, not toward the goal itself; with ``ctrl.demo_goal`` = 1 the goal's
+own motion instead, as a person guiding the arms toward the fold they want), as the paper moved
+the robot by hand at the start; the controller learns from those moves. Scenes without a
+scripted motion (the synthetic rope) ignore it.
 
 The whole episode is one jitted function of ``(params, key)``; ``jax.vmap`` over both runs many
 worlds, seeds and parameter settings in one compiled program (see :func:`batched`). A seed fully
@@ -222,11 +223,15 @@ def make_rollout(
             tracker=TrackerParams(),
         )
 
-    def demo_motion(key, p_env, ctrl_p):
-        # Per-step demonstration move (n_grippers, 3): a scripted motion like the goal's (own key).
+    def demo_motion(key, goal_key, p_env, ctrl_p):
+        # Per-step demonstration move (n_grippers, 3): a scripted motion like the goal's (own
+        # key), mixed with the goal's own motion by demo_goal.
         if not has_demo:
             return jnp.zeros((env.n_grippers, 3), dtype)
-        total = jnp.sum(env.goal_actions(key, p_env), axis=0).astype(dtype)
+        own = jnp.sum(env.goal_actions(key, p_env), axis=0).astype(dtype)
+        toward = jnp.sum(env.goal_actions(goal_key, p_env), axis=0).astype(dtype)
+        w = jnp.asarray(ctrl_p.demo_goal, dtype)
+        total = jnp.where(w == 0, own, (1 - w) * own + w * toward)
         n = jnp.maximum(jnp.asarray(ctrl_p.demo_steps, dtype), 1.0)
         return ctrl_p.demo_scale * total / n
 
@@ -246,7 +251,7 @@ def make_rollout(
             dx_scale=params.ctrl.dx_scale * jnp.asarray(feature_unit, dtype)))
         e0 = jnp.linalg.norm(x_error_of(env_state, params.env, x_goal))
         p_drop, burst = params.env.dropout_prob, params.env.dropout_burst
-        dp_demo = demo_motion(k_demo, params.env, params.ctrl).reshape(-1)
+        dp_demo = demo_motion(k_demo, k_reset, params.env, params.ctrl).reshape(-1)
 
         def one_step(carry: _Carry, t):
             key, k_obs, k_ctrl, k_lost = jax.random.split(carry.key, 4)

@@ -151,7 +151,7 @@ def test_every_rollout_metric_has_a_meaning_and_a_unit_and_every_task_an_error_u
     assert set(Metrics._fields) - set(RP.METRICS) == set()
     fallback = RP.error_unit("not a task")
     assert all(RP.error_unit(t) != fallback for t in C.TASKS)
-    assert RP.error_unit("towel_folding").startswith("unitless")
+    assert RP.error_unit("towel_folding").startswith("m (positions of three points")
     assert RP.error_unit("rolled_towel").startswith("m ")
 
 
@@ -163,4 +163,4 @@ def test_the_report_explains_its_columns_with_units(sweep_dir, tmp_path):
     assert "- `success` [fraction of rollouts]:" in legend
     # a task axis: one unit per task
     text = RP.metric_legend(["final_error"], ["rolled_towel", "towel_folding"])
-    assert "rolled_towel: m (centroid" in text and "towel_folding: unitless" in text
+    assert "rolled_towel: m (centroid" in text and "towel_folding: m (positions of three" in text

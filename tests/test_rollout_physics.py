@@ -32,10 +32,10 @@ SCENES = {
     "peg_in_hole_stretchable": (dict(count=(5, 5), spacing=0.06), True, 60, 0.2, 2),
     "rolled_towel": (dict(count=(7, 3), spacing=0.08), True, 60, 0.3, 1),
     "plastic_sheet": (dict(count=(5, 4), spacing=0.08), True, 60, 0.3, 1),
-    # 135-D histogram: the error falls fast and then plateaus (seen full size, 6 seeds x 150
-    # steps: 1.2 -> 0.35 within 15 steps, no success at 0.02; this grid: median shrink 0.54);
-    # only the shrink is asserted: towel folding is not solved yet.
-    "towel_folding": (dict(count=(6, 6), spacing=0.064), True, 60, 0.7, 0),
+    # Three flap points after the task's demonstration (80 % along the goal's motion): this
+    # grid's easy goals start 5-11 mm off and end 0.3-1.3 mm off, 4/4 (with the paper's 135-D
+    # histogram on the earlier scene the error plateaued: median shrink 0.54, no success).
+    "towel_folding": (dict(count=(6, 6), spacing=0.064), True, 60, 0.3, 3),
 }
 
 

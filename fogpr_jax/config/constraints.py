@@ -63,7 +63,8 @@ for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.wa
            "model.linear_lr", "model.linear_eps", "tracker.max_age"):
     register_constraint(_k, nonnegative)
 register_constraint("env.dropout_prob", probability)
-for _k in ("controller.gain_adapt", "controller.min_seen", "tracker.lost_command"):
+for _k in ("controller.gain_adapt", "controller.min_seen", "controller.demo_goal",
+           "tracker.lost_command"):
     register_constraint(_k, probability)
 register_constraint("controller.max_boost", lambda v, _s: None if v >= 1 else
                     f"must be >= 1 (the adaptive gain only raises eta), got {v}")

@@ -92,7 +92,8 @@ class OracleTrace(NamedTuple):
 
 
 def oracle_rollout(env, feat_points: Callable, params, key, n_steps: int, *, eta: float = 0.1,
-                   eps: float = 5e-3, damping: float = 1e-2, max_speed: float = 0.01) -> OracleTrace:
+                   eps: float = 5e-3, damping: float = 1e-2, max_speed: float = 0.01,
+                   demo_steps: int = 0, demo_move=None) -> OracleTrace:
     """Servo ``env`` to the goal of ``reset(key)`` with the finite-difference Jacobian.
 
     Args:
@@ -104,6 +105,9 @@ def oracle_rollout(env, feat_points: Callable, params, key, n_steps: int, *, eta
       n_steps: control steps (static).
       eta: gain on the feature error; eps: finite-difference step (metres); damping: λ;
       max_speed: per-gripper cap of a command (metres per step).
+      demo_steps, demo_move: a demonstration first, as the rollouts': ``demo_steps`` (static)
+        steps of the (n_grippers, 3) move ``demo_move`` before the ``n_steps`` servo steps
+        (the error, the trace and ``e0`` are of the servo steps and the start).
 
     Returns:
       :class:`OracleTrace`.
@@ -130,10 +134,15 @@ def oracle_rollout(env, feat_points: Callable, params, key, n_steps: int, *, eta
         return (s, n_sat + cut, n_bad + ~finite), (e, jnp.linalg.norm(dp), s.grippers)
 
     e0 = jnp.linalg.norm(feat(start) - x_goal)
+    s = start
+    if demo_steps:
+        move = jnp.asarray(demo_move, start.grippers.dtype).reshape(G, 3)
+        s, _ = jax.lax.scan(lambda s, _: (env.step(s, params, move), None), s, None,
+                            length=int(demo_steps))
     if hasattr(env, "goal_actions"):
         goal_grippers = start.grippers + jnp.sum(env.goal_actions(key, params), axis=0)
     else:
         goal_grippers = jnp.full_like(start.grippers, jnp.nan)
     zero = jnp.zeros((), jnp.int32)
-    (end, n_sat, n_bad), (err, dpn, grip) = jax.lax.scan(body, (start, zero, zero), None, length=n_steps)
+    (end, n_sat, n_bad), (err, dpn, grip) = jax.lax.scan(body, (s, zero, zero), None, length=n_steps)
     return OracleTrace(e0, err, dpn, grip, goal_grippers, n_sat, n_bad, jnp.asarray(end.failed))

@@ -102,6 +102,10 @@ class ControlParams(NamedTuple):
       demo_scale: size of the rollout's scripted demonstration, as a fraction of the scene's
         scripted goal motion (``fogpr_jax.rollout``; the controller itself only uses
         ``demo_steps``).
+      demo_goal: how much of the rollout's demonstration follows the goal's own scripted motion
+        (0: a motion of the same kind with an independent key, not toward the goal; 1: along
+        the goal's motion, as a person guiding the arms toward the fold they want would; in
+        between, a mix of the two). The rollout's option, as ``demo_scale``.
       gain_adapt: rate β of the progress estimate behind the adaptive gain (0 = off, the
         paper's fixed gain): the controller compares what each step's command did to the
         features with what it asked for, ĝ = EMA(Δx·r)/EMA(r·r) over the steps whose command
@@ -143,6 +147,7 @@ class ControlParams(NamedTuple):
     max_learn_span: int = 10
     demo_steps: int = 0
     demo_scale: float = 0.5
+    demo_goal: float = 0.0
     gain_adapt: float = 0.0
     max_boost: float = 3.0
     stall_explore: float = 0.0

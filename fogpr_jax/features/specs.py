@@ -13,6 +13,7 @@ Registry (``make_spec(name, **overrides)``), named by what the spec computes:
 ``centroid_root_surface_variation``  [centroid, √(surface variation) at ``point``]  4-D
 ``centroid_surface_variation_offset`` [centroid, surface variation, group offset]  4+K-D
 ``two_points``                       [positions of ``points`` (two indices)]        6-D
+``point_positions``                  [positions of ``points`` (default: all)]       3K-D
 ``extended_fpfh``                    extended FPFH, 3 × ``bins`` (45)               135-D
 ===================================  =============================================  =====
 
@@ -325,6 +326,15 @@ def _two_points(points=(0, -1)):
     return FeatureSpec("two_points", (Positions(points),))
 
 
+def _point_positions(points=None, n_points=None):
+    """Positions of ``points`` (indices into the feedback set); by default all ``n_points`` of it."""
+    if points is None:
+        if n_points is None:
+            raise ValueError("point_positions needs points=(indices...) or n_points=K")
+        points = tuple(range(int(n_points)))
+    return FeatureSpec("point_positions", (Positions(points),))
+
+
 def _extended_fpfh(bins=45, soft=True, neighbourhood=Neighbourhood("adaptive", radius=5.0),
                    viewpoint=(0.0, 0.0, 10.0), min_fraction=0.9):
     return FeatureSpec("extended_fpfh", (ExtendedFPFH(bins, soft, neighbourhood, viewpoint, min_fraction),))
@@ -336,6 +346,7 @@ _REGISTRY: dict[str, Callable[..., FeatureSpec]] = {
     "centroid_root_surface_variation": _centroid_root_surface_variation,
     "centroid_surface_variation_offset": _centroid_surface_variation_offset,
     "two_points": _two_points,
+    "point_positions": _point_positions,
     "extended_fpfh": _extended_fpfh,
 }
 

@@ -21,16 +21,20 @@ import importlib
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-__all__ = ["METRIC_TOL", "SCENES", "SceneEntry", "entry", "factory", "mujoco_scenes", "register",
-           "registered"]
+__all__ = ["FLAP_TOL", "HISTOGRAM_TOL", "METRIC_TOL", "SCENES", "SceneEntry", "entry", "factory",
+           "mujoco_scenes", "register", "registered"]
 
 # Success tolerances: the feature error of ~5 mm of gripper error on every scene
 # (benchmarks/calibrate_tolerance.py: each gripper stopping 5 mm short of the scripted goal
 # motion, median over seeds 0-15). Metric features (centroids, distances, point positions):
-# 5 mm (that offset gives 4-7 mm of them); the towel's 135-bin histogram: 0.065 (that offset
-# gives 0.065, p25-p75 0.053-0.097, of a start-to-goal distance of ~1.5).
+# 5 mm (that offset gives 4-7 mm of them); the towel's three flap points: 9 mm (that offset
+# gives 9.2 mm, p25-p75 8.2-11.3, of a start-to-goal distance of ~140 mm: the points move with
+# the held edge, the middle one also sags with the grippers' distance); the paper's 135-bin
+# histogram, which the towel can use instead (``feature="extended_fpfh"``): 0.065 (p25-p75
+# 0.053-0.097, of ~1.5).
 METRIC_TOL = 5e-3
-_HISTOGRAM_TOL = 6.5e-2
+FLAP_TOL = 9e-3
+HISTOGRAM_TOL = 6.5e-2
 
 
 class SceneEntry(NamedTuple):
@@ -61,9 +65,8 @@ SCENES: dict[str, SceneEntry] = {
     "peg_in_hole_stretchable": SceneEntry("two_points", METRIC_TOL, "m (positions of two points)"),
     "peg_in_hole_unstretchable": SceneEntry("two_points", METRIC_TOL,
                                             "m (positions of two points)"),
-    "towel_folding": SceneEntry("extended_fpfh", _HISTOGRAM_TOL,
-                                "unitless (135-bin FPFH histogram of fractions; 0.02 = 2 % of "
-                                "its mass)"),
+    "towel_folding": SceneEntry("point_positions", FLAP_TOL,
+                                "m (positions of three points of the fold's flap)"),
 }
 
 

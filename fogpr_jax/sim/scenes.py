@@ -84,6 +84,11 @@ class SceneConfig:
         tolerance on its feature error. Both default to the scene's entry in
         :data:`fogpr_jax.sim.registry.SCENES`.
       friction: flex sliding friction (towel on the table).
+      cone, impratio: MuJoCo's friction cone (``"pyramidal"``, ``"elliptic"``) and the ratio of
+        frictional to normal constraint impedance (``<option cone impratio>``; MuJoCo's defaults
+        ``"pyramidal"``, 1). Soft contacts let an object under a steady sideways pull creep
+        across the table; an elliptic cone with a large ``impratio`` makes static friction
+        nearly rigid (the towel folding scene: see its settings below).
       gripper_floor: lowest height [m] a gripper is taken to (the table's top is z = 0 in every
         scene and a robot cannot pass through it); a command that would take a gripper lower
         stops it there (``EnvState.n_floored`` counts those steps). ``None``: no floor.
@@ -130,6 +135,8 @@ class SceneConfig:
     feature_unit: float = 1.0
     feature_weights: tuple = ()
     friction: float = 0.5
+    cone: str = "pyramidal"
+    impratio: float = 1.0
     gripper_floor: float | None = 0.005
     gripper_min_gap: float | None = None
     settle_time: float = 1.0
@@ -208,11 +215,20 @@ _DEFAULTS = {
         drag=13.0, timestep=0.01, substeps=50, settle_time=3.0,
     ),
     # A towel lying on the table, held at the two corners of its near edge; folding lifts them.
+    # Its feature: three points of the flap (``_feedback``); the paper's 135-bin histogram is
+    # ``feature="extended_fpfh"`` (then ``feature_unit=10``, ``success_tol=HISTOGRAM_TOL``).
+    # Friction that holds: with MuJoCo's pyramidal cone the soft contacts let the part lying on
+    # the table creep away under the flap's push, steadily, for as long as the grippers held
+    # (after a goal fold: up to 48 mm in 100 held steps, 0.7 mm per 10 at the end), so a goal
+    # was a snapshot of a moving towel; an elliptic cone with impratio 100 makes static friction
+    # nearly rigid (1.5 mm, 0.13 mm per 10). Quasi-static as the rolled towel (drag 2.5/s,
+    # 5 ms x 20: the flap hanging from the grippers follows a push by ~90 % within the step).
     "towel_folding": SceneConfig(
         name="towel_folding", kind="shell", count=(9, 9), spacing=0.04, pos=(0.0, 0.0, 0.006),
         mass=0.05, young=5e4, poisson=0.3, thickness=1e-3, damping=1e-3, radius=0.005,
-        grasp="near_corners", n_feedback=0,
-        goal_bias=((0.12, 0.0, 0.08), (0.12, 0.0, 0.08)), feature_unit=10.0,
+        grasp="near_corners", n_feedback=3,
+        goal_bias=((0.12, 0.0, 0.08), (0.12, 0.0, 0.08)),
+        cone="elliptic", impratio=100.0, drag=2.5, timestep=0.005,
     ),
 }
 
@@ -287,6 +303,18 @@ def _flex_xml(cfg: SceneConfig) -> str:
     )
 
 
+def _cone(cfg: SceneConfig) -> str:
+    """The option's friction-cone attributes (none at MuJoCo's defaults: the same model)."""
+    if cfg.cone not in ("pyramidal", "elliptic"):
+        raise ValueError(f"cone must be 'pyramidal' or 'elliptic', got {cfg.cone!r} "
+                         f"(scene {cfg.name!r})")
+    if not float(cfg.impratio) >= 1.0:
+        raise ValueError(f"impratio must be >= 1, got {cfg.impratio} (scene {cfg.name!r})")
+    if cfg.cone == "pyramidal" and float(cfg.impratio) == 1.0:
+        return ""
+    return f' cone="{cfg.cone}" impratio="{float(cfg.impratio)}"'
+
+
 def _base_xml(cfg: SceneConfig) -> str:
     g = "".join(
         f'<body name="{n}" mocap="true" pos="0 0 0.5">'
@@ -303,7 +331,7 @@ def _base_xml(cfg: SceneConfig) -> str:
             for n in PEG_NAMES
         )
     return f"""<mujoco model="{cfg.name}">
-  <option timestep="{cfg.timestep}" solver="CG" iterations="50" integrator="discrete">
+  <option timestep="{cfg.timestep}" solver="CG" iterations="50" integrator="discrete"{_cone(cfg)}>
     <flag autoreset="disable"/>
   </option>
   <visual><global offwidth="640" offheight="480"/></visual>
@@ -389,8 +417,22 @@ def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
         xa, xb = int(round(nx / 4)), int(round(3 * nx / 4))
         idx = (_select(ij, x=xa, y=1)[0], _select(ij, x=xb, y=1)[0])
         return idx, {"points": (0, 1)}
+    if cfg.feature == "point_positions" and cfg.grasp == "near_corners":
+        # A fold's flap: n_feedback vertices evenly along the row feedback_margin in from the
+        # held (near) edge, from feedback_margin columns in from one side to as far in from the
+        # other. The flap lifts and turns over with them, so their positions pin the fold where
+        # the towel's histogram does not; rows further in go under the flap (a camera above
+        # loses them), the held edge's middle hangs between the grippers and sags or buckles,
+        # and the columns at the sides sit under the YuMi's wrists.
+        ys = np.unique(np.rint(np.linspace(m, ny - m, cfg.n_feedback)).astype(int))
+        idx = tuple(_select(ij, x=m, y=int(y))[0] for y in ys)
+        return idx, {"points": tuple(range(len(idx)))}
     if cfg.feature == "extended_fpfh":
         return tuple(range(len(ij))), {}
+    if cfg.feature == "point_positions":
+        raise ValueError(f"feature 'point_positions' places its feedback points on a towel held at "
+                         f"its near corners (grasp='near_corners'); scene {cfg.name!r} has "
+                         f"grasp={cfg.grasp!r}")
     raise ValueError(f"unknown feature {cfg.feature!r}")
 
 

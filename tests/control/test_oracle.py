@@ -78,6 +78,16 @@ def test_oracle_rollout_contracts_the_error_by_one_minus_eta_per_step(scene):
     np.testing.assert_allclose(tr.grippers[-1], scene.goal_move * (1 - 0.75 ** 12), rtol=1e-6, atol=1e-12)
 
 
+def test_the_oracle_servos_from_where_the_demonstration_left_the_grippers(scene):
+    # Half the goal's move demonstrated in 4 steps: the servo then contracts the rest by 1 - eta.
+    tr = jax.jit(lambda k: oracle.oracle_rollout(
+        scene, lambda p: p.reshape(-1), None, k, 6, eta=0.25, eps=1e-3, damping=0.0,
+        max_speed=1.0, demo_steps=4, demo_move=scene.goal_move / 8))(jax.random.PRNGKey(0))
+    want = 0.5 * float(tr.e0) * 0.75 ** np.arange(1, 7)
+    np.testing.assert_allclose(tr.error, want, rtol=1e-6)
+    np.testing.assert_allclose(tr.grippers[-1], scene.goal_move * (1 - 0.5 * 0.75 ** 6), rtol=1e-6, atol=1e-12)
+
+
 def test_oracle_rollout_counts_the_speed_cap(scene):
     tr = oracle.oracle_rollout(scene, lambda p: p.reshape(-1), None, jax.random.PRNGKey(0), 5,
                                eta=1.0, eps=1e-3, damping=0.0, max_speed=1e-4)

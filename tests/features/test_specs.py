@@ -219,3 +219,18 @@ def test_the_sheet_surface_variation_has_no_jumps_on_its_feedback_grid(bend, mar
     assert jump(scene) < 1e-6  # Lipschitz ~1/m: ~1e-7 for 1e-7 m of noise
     if margin == 1:  # the tie of the grid next to the held edges
         assert jump(knn10) > 1e-5  # a jump whatever the noise's size
+
+
+def test_point_positions_stack_the_named_points_or_all_of_them(compute, batch):
+    pts, mask = batch[0][0], batch[1][0]
+    some = F.make_spec("point_positions", points=(0, 4, -1))
+    x, ok = compute(some, pts, mask)
+    assert some.dim == 9 and bool(ok)
+    np.testing.assert_array_equal(x, np.r_[pts[0], pts[4], pts[-1]])
+    every = F.make_spec("point_positions", n_points=3)
+    np.testing.assert_array_equal(compute(every, pts[:3], mask[:3])[0], pts[:3].reshape(-1))
+    lost = mask.copy()
+    lost[4] = False
+    assert not bool(compute(some, pts, lost)[1])  # a lost named point: not a biased number
+    with pytest.raises(ValueError, match="points=|n_points"):
+        F.make_spec("point_positions")

@@ -30,9 +30,10 @@ def _headless_gl() -> None:
 
 _headless_gl()
 
-# Small scenes: a coarse towel that the scripted goal motion folds over itself, a flat sheet.
+# Small scenes: a coarse towel that the scripted goal motion folds over itself (every vertex a
+# feedback point, as with the towel's histogram feature), a flat sheet.
 TOWEL = dict(count=(5, 5), spacing=0.06, substeps=20, goal_steps=8, goal_settle=2, max_step=0.03,
-             settle_time=0.2)
+             settle_time=0.2, feature="extended_fpfh")
 SHEET = dict(count=(5, 5), substeps=5, goal_steps=2, goal_settle=1, settle_time=0.1)
 
 

@@ -421,3 +421,66 @@ def test_the_plastic_sheet_held_still_comes_to_rest():
     assert not bool(s.failed)
     assert float(np.std(cen[100:, 0])) < 2e-5  # m
     assert float(np.max(np.abs(np.diff(cen[100:], axis=0)))) < 2e-5
+
+
+def _towel_hold_drift(**overrides):
+    """Largest point drift [m] over the last 50 of 70 held steps after a goal fold (seed 0)."""
+    env = sim.load("towel_folding", backend="c", **overrides)
+    p = env.default_params()
+
+    @jax.jit
+    def run():
+        def st(s, a):
+            s = env.step(s, p, a)
+            return s, env.true_feedback(s, p)
+
+        end, _ = jax.lax.scan(st, env.initial_state(), env.goal_actions(jax.random.key(0), p))
+        fin, xs = jax.lax.scan(st, end, jnp.zeros((70, env.n_grippers, 3)))
+        return jnp.max(jnp.linalg.norm(xs[-1] - xs[20], axis=-1)), fin.failed
+
+    drift, failed = run()
+    assert not bool(failed)
+    return float(drift)
+
+
+def test_the_folded_towel_held_still_stays_where_it_was_left():
+    # With MuJoCo's default (pyramidal) friction cone the soft contacts let the towel lying on
+    # the table creep away under the flap's push, steadily (~0.07 mm per step, for as long as
+    # the grippers hold): a goal recorded after the fold was a snapshot of a moving towel. The
+    # scene's elliptic cone with impratio 100 makes the table's static friction nearly rigid.
+    shipped = _towel_hold_drift()
+    creeping = _towel_hold_drift(cone="pyramidal", impratio=1.0)
+    assert shipped < 1e-3, shipped
+    assert creeping > 2e-3, creeping
+
+
+def test_the_friction_cone_option_is_checked_and_absent_at_mujocos_defaults():
+    from fogpr_jax.sim import scenes
+
+    assert "cone=" not in scenes._base_xml(scenes.default_config("rolled_towel"))
+    assert 'cone="elliptic"' in scenes._base_xml(scenes.default_config("towel_folding"))
+    with pytest.raises(ValueError, match="cone must be"):
+        scenes._base_xml(scenes.default_config("rolled_towel", cone="round"))
+    with pytest.raises(ValueError, match="impratio must be"):
+        scenes._base_xml(scenes.default_config("rolled_towel", impratio=0.5))
+
+
+@pytest.mark.parametrize("w", [0.0, 0.5, 1.0])
+def test_the_demonstration_follows_the_goals_motion_by_demo_goal(small, w):
+    # demo_goal mixes the demonstration's total motion: 0 its own key's scripted motion (not
+    # toward the goal), 1 the goal's own motion (reset's key), in between the blend.
+    from fogpr_jax import gp, rollout
+
+    env = sim.load("towel_folding", backend="c", feature="point_positions", **small("towel_folding"))
+    model = gp.make("linear", dim_x=9, dim_y=6)
+    ro = rollout.make_rollout(env, model, n_steps=4, tol=5e-3, success_window=1)
+    p = ro.default_params()
+    p = p._replace(ctrl=p.ctrl._replace(demo_steps=3, demo_scale=0.05, demo_goal=w))
+    key = jax.random.key(3)
+    _, tr = jax.jit(ro.run)(p, key)
+    k_reset, _, _, k_demo = jax.random.split(key, 4)
+    total = lambda k: np.asarray(jnp.sum(env.goal_actions(k, p.env), axis=0))  # noqa: E731
+    want = 0.05 * ((1 - w) * total(k_demo) + w * total(k_reset)) / 3
+    assert np.abs(want).max() < env.max_step  # no speed cut in the way
+    for t in range(3):
+        np.testing.assert_allclose(np.asarray(tr.dp)[t], want.reshape(-1), rtol=1e-12, atol=1e-15)

@@ -23,7 +23,7 @@ def test_the_mujoco_scene_configs_take_feature_and_tolerance_from_the_table():
         cfg = sim.default_config(name)
         assert (cfg.feature, cfg.success_tol) == (registry.SCENES[name].feature,
                                                   registry.SCENES[name].tol), name
-    assert registry.SCENES["towel_folding"].tol == 6.5e-2
+    assert registry.SCENES["towel_folding"].tol == registry.FLAP_TOL == 9e-3
     assert registry.SCENES["peg_in_hole_stretchable"].feature == "two_points"
 
 
