@@ -221,8 +221,9 @@ _DEFAULTS = {
     # the table creep away under the flap's push, steadily, for as long as the grippers held
     # (after a goal fold: up to 48 mm in 100 held steps, 0.7 mm per 10 at the end), so a goal
     # was a snapshot of a moving towel; an elliptic cone with impratio 100 makes static friction
-    # nearly rigid (1.5 mm, 0.13 mm per 10). Quasi-static as the rolled towel (drag 2.5/s,
-    # 5 ms x 20: the flap hanging from the grippers follows a push by ~90 % within the step).
+    # nearly rigid (1.5 mm, 0.13 mm per 10; benchmarks/bench_towel_hold.py). Quasi-static as the
+    # rolled towel (drag 2.5/s, 5 ms x 20: the flap hanging from the grippers follows a push by
+    # ~90 % within the step).
     "towel_folding": SceneConfig(
         name="towel_folding", kind="shell", count=(9, 9), spacing=0.04, pos=(0.0, 0.0, 0.006),
         mass=0.05, young=5e4, poisson=0.3, thickness=1e-3, damping=1e-3, radius=0.005,
