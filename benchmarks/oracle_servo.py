@@ -38,6 +38,7 @@ from bench_physics_success import TASKS, parse_seeds  # noqa: E402
 from fogpr_jax import config as config_lib  # noqa: E402
 from fogpr_jax import experiment  # noqa: E402
 from fogpr_jax import features as features_lib  # noqa: E402
+from fogpr_jax import rollout  # noqa: E402
 from fogpr_jax.control import oracle  # noqa: E402
 
 WINDOW = 10  # success window (steps), as the rollouts'
@@ -56,17 +57,13 @@ def run_task(task: str, seeds, steps: int, eta: float, eps: float, damping: floa
     def feat(points):
         return features_lib.compute(spec, points, jnp.ones((n_fb,), bool))[0]
 
-    # The task's demonstration first, as the rollouts command it (fogpr_jax.rollout): its own
-    # key's scripted motion mixed with the goal's by demo_goal, demo_scale of it over demo_steps.
+    # The task's demonstration first, the move the rollouts command (fogpr_jax.rollout).
     n_demo = int(p.ctrl.demo_steps)
     w, scale = float(p.ctrl.demo_goal), float(p.ctrl.demo_scale)
 
     def one(seed_key):
         k_reset, _, _, k_demo = jax.random.split(seed_key, 4)  # the rollout's keys
-        move = None
-        if n_demo:
-            total = lambda k: jnp.sum(env.goal_actions(k, p.env), axis=0)  # noqa: E731
-            move = scale * ((1 - w) * total(k_demo) + w * total(k_reset)) / n_demo
+        move = rollout.demonstration_move(env, k_demo, k_reset, p.env, p.ctrl) if n_demo else None
         return oracle.oracle_rollout(env, feat, p.env, k_reset, steps, eta=eta, eps=eps,
                                      damping=damping, max_speed=max_speed, demo_steps=n_demo,
                                      demo_move=move)

@@ -36,7 +36,8 @@ from fogpr_jax.features.tracker import TrackerParams, tracker_init, tracker_step
 from fogpr_jax.sim import sensing
 from fogpr_jax.sim.contract import Scene
 
-__all__ = ["RolloutParams", "Metrics", "Trace", "Rollout", "make_rollout", "batched"]
+__all__ = ["RolloutParams", "Metrics", "Trace", "Rollout", "make_rollout", "batched",
+           "demonstration_move"]
 
 
 class RolloutParams(NamedTuple):
@@ -147,6 +148,25 @@ class Rollout(NamedTuple):
     stride: int
 
 
+def demonstration_move(env, key, goal_key, env_params, ctrl_params, dtype=None) -> jax.Array:
+    """The per-step move (n_grippers, 3) of the rollout's scripted demonstration.
+
+    ``demo_scale`` of a fold's total motion over ``demo_steps`` steps: the scene's scripted goal
+    motion (``env.goal_actions``) of ``key`` mixed with that of ``goal_key`` (the goal's, the key
+    ``env.reset`` used) by ``demo_goal`` (0: the own key's, 1: the goal's). Zero for a scene
+    without a scripted motion. ``fogpr_jax.control.oracle`` users pass it as ``demo_move``.
+    ``dtype``: of the move (default: JAX's default float).
+    """
+    dtype = dtype or jnp.result_type(float)
+    if not hasattr(env, "goal_actions"):
+        return jnp.zeros((env.n_grippers, 3), dtype)
+    own = jnp.sum(env.goal_actions(key, env_params), axis=0).astype(dtype)
+    toward = jnp.sum(env.goal_actions(goal_key, env_params), axis=0).astype(dtype)
+    w = jnp.asarray(ctrl_params.demo_goal, dtype)
+    n = jnp.maximum(jnp.asarray(ctrl_params.demo_steps, dtype), 1.0)
+    return ctrl_params.demo_scale * ((1 - w) * own + w * toward) / n
+
+
 def make_rollout(
     env: Scene,
     model,
@@ -207,7 +227,6 @@ def make_rollout(
                              f"dimension of the feature '{env.feature}'), got {weights}")
         # per-feature unit of the controller's inputs: dx_scale * feature_unit / weight
         feature_unit = feature_unit / w
-    has_demo = hasattr(env, "goal_actions")
 
     def feats(points, mask):
         x, valid = features_lib.compute(spec, points, mask)
@@ -222,18 +241,6 @@ def make_rollout(
             env=env.default_params(),
             tracker=TrackerParams(),
         )
-
-    def demo_motion(key, goal_key, p_env, ctrl_p):
-        # Per-step demonstration move (n_grippers, 3): a scripted motion like the goal's (own
-        # key), mixed with the goal's own motion by demo_goal.
-        if not has_demo:
-            return jnp.zeros((env.n_grippers, 3), dtype)
-        own = jnp.sum(env.goal_actions(key, p_env), axis=0).astype(dtype)
-        toward = jnp.sum(env.goal_actions(goal_key, p_env), axis=0).astype(dtype)
-        w = jnp.asarray(ctrl_p.demo_goal, dtype)
-        total = jnp.where(w == 0, own, (1 - w) * own + w * toward)
-        n = jnp.maximum(jnp.asarray(ctrl_p.demo_steps, dtype), 1.0)
-        return ctrl_p.demo_scale * total / n
 
     def x_error_of(env_state, p_env, x_goal):
         # True features minus the goal's, from the noise-free feedback points (every scene
@@ -251,7 +258,8 @@ def make_rollout(
             dx_scale=params.ctrl.dx_scale * jnp.asarray(feature_unit, dtype)))
         e0 = jnp.linalg.norm(x_error_of(env_state, params.env, x_goal))
         p_drop, burst = params.env.dropout_prob, params.env.dropout_burst
-        dp_demo = demo_motion(k_demo, k_reset, params.env, params.ctrl).reshape(-1)
+        dp_demo = demonstration_move(env, k_demo, k_reset, params.env, params.ctrl,
+                                     dtype).reshape(-1)
 
         def one_step(carry: _Carry, t):
             key, k_obs, k_ctrl, k_lost = jax.random.split(carry.key, 4)
