@@ -7,7 +7,8 @@
 # Usage: CASE_S=400 bash benchmarks/device/tune_cases.sh CASES OUT_DIR SEEDS
 #   CASES: one case per line, "NAME TASK [KEY=VALUE ...]" (each KEY=VALUE becomes --set KEY=VALUE),
 #   e.g. "P1 peg_in_hole_stretchable model.mean_damping=0.1"; writes OUT_DIR/NAME.json and .log.
-#   A "seeds=A-B" token on a line runs that case on those seeds instead of SEEDS.
+#   A "seeds=A-B" token on a line runs that case on those seeds instead of SEEDS, a "method=M"
+#   token with method M (fogpr, the default; linear, offline, standard_gpr).
 #   SEEDS: tuning seeds only (0-99), e.g. 0-7: 8 seeds x 300 steps x two conditions take ~250 s
 #   per process on an H200 host's cores with 16 processes at once.
 # A call brings back at most 8 files: tar the JSON into one (see benchmarks/device/README.md).
@@ -23,12 +24,12 @@ if ! timeout 150 python3 benchmarks/bench_physics_success.py --tasks peg_in_hole
 fi
 while read -r name task rest; do
   [ -z "${name:-}" ] && continue
-  args=(); seeds=$SEEDS
+  args=(); seeds=$SEEDS; method=fogpr
   for kv in $rest; do
-    case $kv in seeds=*) seeds=${kv#seeds=} ;; *) args+=(--set "$kv") ;; esac
+    case $kv in seeds=*) seeds=${kv#seeds=} ;; method=*) method=${kv#method=} ;; *) args+=(--set "$kv") ;; esac
   done
-  timeout "${CASE_S:-400}" python3 benchmarks/bench_physics_success.py --tasks "$task" --methods fogpr \
+  timeout "${CASE_S:-400}" python3 benchmarks/bench_physics_success.py --tasks "$task" --methods "$method" \
     --seeds "$seeds" $EXTRA "${args[@]}" --out "$OUT/$name.json" > "$OUT/$name.log" 2>&1 &
 done < "$CASES"
 wait
-grep -h "fogpr " "$OUT"/*.log
+for f in "$OUT"/*.log; do grep -hE " (fogpr|linear|offline|standard_gpr) +(clean|noisy) " "$f" | sed "s/^/$(basename "$f" .log) /"; done

@@ -428,12 +428,23 @@ def _feedback(cfg: SceneConfig, ij: np.ndarray) -> tuple[tuple, dict]:
         ys = np.unique(np.rint(np.linspace(m, ny - m, cfg.n_feedback)).astype(int))
         idx = tuple(_select(ij, x=m, y=int(y))[0] for y in ys)
         return idx, {"points": tuple(range(len(idx)))}
+    if cfg.feature == "point_positions" and cfg.grasp == "short_edges":
+        # A sheet held at its short edges: n_feedback // 2 columns evenly from feedback_margin
+        # columns in from one held edge to as far from the other, each at the rows next to the
+        # two free edges (1 and ny - 1): the ends' positions give the grippers' gap, tilt and
+        # twist, the middle column the bend.
+        if cfg.n_feedback < 4 or cfg.n_feedback % 2:
+            raise ValueError(f"feature 'point_positions' on a sheet held at its short edges needs an "
+                             f"even n_feedback >= 4 (columns x 2 rows), got {cfg.n_feedback}")
+        xs = np.unique(np.rint(np.linspace(m, nx - m, cfg.n_feedback // 2)).astype(int))
+        idx = tuple(_select(ij, x=int(x), y=y)[0] for x in xs for y in (1, ny - 1))
+        return idx, {"points": tuple(range(len(idx)))}
     if cfg.feature == "extended_fpfh":
         return tuple(range(len(ij))), {}
     if cfg.feature == "point_positions":
         raise ValueError(f"feature 'point_positions' places its feedback points on a towel held at "
-                         f"its near corners (grasp='near_corners'); scene {cfg.name!r} has "
-                         f"grasp={cfg.grasp!r}")
+                         f"its near corners (grasp='near_corners') or a sheet held at its short "
+                         f"edges (grasp='short_edges'); scene {cfg.name!r} has grasp={cfg.grasp!r}")
     raise ValueError(f"unknown feature {cfg.feature!r}")
 
 

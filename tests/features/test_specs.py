@@ -194,6 +194,29 @@ def _sheet_feedback_grid(margin=1):
     return ij[list(idx)] * 0.04, kw
 
 
+def test_the_sheets_point_positions_sit_at_its_free_edges_rows_from_margin_to_margin():
+    # feature="point_positions" on the sheet (grasp short_edges): n_feedback // 2 columns from
+    # feedback_margin in from one held edge to as far from the other, each at rows 1 and ny - 1
+    # (next to the free edges); an odd or too small n_feedback is refused by name.
+    from fogpr_jax.sim import scenes
+
+    ij = np.array([(i, j, 0) for i in range(9) for j in range(6)])
+    cfg = scenes.default_config("plastic_sheet", feature="point_positions", n_feedback=6, feedback_margin=2)
+    idx, kw = scenes._feedback(cfg, ij)
+    assert [tuple(ij[i][:2]) for i in idx] == [(2, 1), (2, 4), (4, 1), (4, 4), (6, 1), (6, 4)]
+    assert kw == {"points": tuple(range(6))}
+    spec = F.make_spec("point_positions", **kw)
+    pts = jnp.asarray(ij[list(idx)] * 0.04, jnp.float64)
+    x, ok = F.compute(spec, pts, jnp.ones(6, bool))
+    np.testing.assert_array_equal(np.asarray(x), np.asarray(pts).reshape(-1))
+    assert bool(ok)
+    for bad in (5, 2):
+        with pytest.raises(ValueError, match="even n_feedback >= 4"):
+            scenes._feedback(scenes.default_config("plastic_sheet", feature="point_positions", n_feedback=bad), ij)
+    with pytest.raises(ValueError, match="short edges"):
+        scenes._feedback(scenes.default_config("rolled_towel", feature="point_positions"), ij)
+
+
 @pytest.mark.parametrize("margin", [1, 2], ids=["margin1", "margin2"])
 @pytest.mark.parametrize("bend", [(1.0, 0.0, 0.0), (1.0, 0.5, 0.0)], ids=["cylinder", "bowl"])
 def test_the_sheet_surface_variation_has_no_jumps_on_its_feedback_grid(bend, margin):
