@@ -44,13 +44,17 @@ controller:
   eta: 0.3
   max_speed: 0.01
   # Exploration noise below the 5 mm tolerance at the goal (steady-state std
-  # ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)).
+  # ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)). 2e-3 helped the clean plastic sheet
+  # (tuning seeds 0-47: 39/46 against 35/46) and cost towel folding (8-71: 35/49 against
+  # 40/47); over all five tasks' tuning seeds no gain (benchmarks/results/explore_scale_tuning.json).
   explore_scale: 5.0e-4
   warmup_steps: 10
   warmup_scale: 0.005
   dx_scale: 0.005
   dp_scale: 0.01
-  # Trust region: queries no longer than 1.5x the RMS norm of the stored inputs.
+  # Trust region (queries no longer than max_query x the RMS norm of the stored inputs): off.
+  # At 3.0, tuning seeds 16-31 of the four non-folding tasks: no gain beyond the seed spread
+  # (benchmarks/results/stall_explore_tuning.json).
   max_query: 0.0
   # A pair spans steps until the commands add up to 3 mm (one-step pairs near the goal are
   # the size of the sensing noise), at most max_learn_span steps.
