@@ -46,7 +46,8 @@ controller:
   # Exploration noise below the 5 mm tolerance at the goal (steady-state std
   # ~ explore_scale*sqrt(var*dim_y)/sqrt(1-(1-eta)^2)). 2e-3 helped the clean plastic sheet
   # (tuning seeds 0-47: 39/46 against 35/46) and cost towel folding (8-71: 35/49 against
-  # 40/47); over all five tasks' tuning seeds no gain (benchmarks/results/explore_scale_tuning.json).
+  # 40/47); over all five tasks' tuning seeds no gain
+  # (benchmarks/results/explore_scale_tuning.json).
   explore_scale: 5.0e-4
   warmup_steps: 10
   warmup_scale: 0.005
