@@ -215,15 +215,17 @@ def test_a_directory_of_another_config_is_refused_without_advice_to_delete_it(cf
     assert load_results(fresh).num_rows == 36
 
 
+_SLOW_WAITS = 40  # waits of 0.05 s per chunk of the slow toy: a chunk takes 2 s
+
 _SIGINT_SCRIPT = r"""
 import sys
 import fogpr_jax
 sys.path.insert(0, sys.argv[1])
 from toy_task import SlowToyBuilder
 from fogpr_jax import cli
-cancellable, started = sys.argv[2] == "1", sys.argv[3]
-sys.argv = ["fogpr", *sys.argv[4:]]  # as the `fogpr` command: main() reads sys.argv
-sys.exit(cli.main(build_fn=SlowToyBuilder(n_waits=40, wait_s=0.05, cancellable=cancellable,
+cancellable, started, n_waits = sys.argv[2] == "1", sys.argv[3], int(sys.argv[4])
+sys.argv = ["fogpr", *sys.argv[5:]]  # as the `fogpr` command: main() reads sys.argv
+sys.exit(cli.main(build_fn=SlowToyBuilder(n_waits=n_waits, wait_s=0.05, cancellable=cancellable,
                                           started=started)))
 """
 
@@ -233,7 +235,7 @@ def _chunks(out: Path) -> list[str]:
 
 
 def _sigint_after(cfg_file, out: Path, n_chunks: int, cancellable: bool, twice: bool = False):
-    """Start a sweep of 2 s chunks in a subprocess, SIGINT it once ``n_chunks`` are on disk.
+    """Start a sweep of 2 s chunks in a subprocess, SIGINT it once chunk ``n_chunks`` runs.
 
     Returns:
       (exit status, seconds from SIGINT to the printed resume hint, chunks on disk at SIGINT,
@@ -245,7 +247,7 @@ def _sigint_after(cfg_file, out: Path, n_chunks: int, cancellable: bool, twice: 
 
     started = out.parent / "chunk-started"
     proc = subprocess.Popen([sys.executable, "-c", _SIGINT_SCRIPT, str(Path(__file__).parent),
-                             "1" if cancellable else "0", str(started), "sweep", str(cfg_file),
+                             "1" if cancellable else "0", str(started), str(_SLOW_WAITS), "sweep", str(cfg_file),
                              "--out", str(out), "--set", "controller.eta=0.5"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines: list[tuple[float, str]] = []
@@ -253,19 +255,28 @@ def _sigint_after(cfg_file, out: Path, n_chunks: int, cancellable: bool, twice: 
                                                           for l in proc.stderr), daemon=True)
     reader.start()
     deadline = time.monotonic() + 240
-    ready = (lambda: started.is_file()) if n_chunks == 0 else \
-        (lambda: len(_chunks(out)) >= n_chunks)  # the next chunk is compiled: it runs at once
-    while not ready():
-        assert proc.poll() is None and time.monotonic() < deadline, "".join(l for _, l in lines)
-        time.sleep(0.02)
+
+    def wait_for(ready, what):
+        while not ready():
+            assert proc.poll() is None, f"the sweep exited before {what}: " + "".join(
+                l for _, l in lines)[-3000:]
+            assert time.monotonic() < deadline, f"no {what} in 240 s: " + "".join(
+                l for _, l in lines)[-3000:]
+            time.sleep(0.02)
+
+    # Chunk n_chunks is running once one of its waits has begun (a SIGINT between two chunks
+    # would stop the sweep before the next one, with no chunk in flight to test).
+    waits = lambda: started.stat().st_size if started.is_file() else 0  # noqa: E731
+    wait_for(lambda: waits() > n_chunks * _SLOW_WAITS, f"chunk {n_chunks} running")
     if n_chunks == 0:
         time.sleep(0.2)  # inside the first chunk, past its compile
     on_disk = _chunks(out)
+    assert len(on_disk) == n_chunks, on_disk
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     if twice:
-        while not any(l.startswith("fogpr: Ctrl-C") for _, l in lines):
-            time.sleep(0.01)
+        wait_for(lambda: any(l.startswith("fogpr: Ctrl-C") for _, l in lines),
+                 "'fogpr: Ctrl-C' line after the first SIGINT")
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=120)

@@ -123,7 +123,9 @@ class SlowToyBuilder(ToyBuilder):
                  started: str | None = None):
         super().__init__()
         self.n_waits, self.wait_s, self.cancellable = n_waits, wait_s, cancellable
-        self.started = started  # a file the first wait creates: the chunk is running, not compiling
+        # A file each wait appends one byte to: its size tells how many waits have begun, so a
+        # test knows which chunk is running (not compiling, not between chunks).
+        self.started = started
 
     def __call__(self, structural: dict) -> Task:
         import time
@@ -137,7 +139,8 @@ class SlowToyBuilder(ToyBuilder):
 
         def host(x):
             if started:
-                open(started, "a").close()
+                with open(started, "a") as f:
+                    f.write("x")
             if cancellable:
                 _runtime.check_cancel()
             time.sleep(wait_s)
