@@ -12,7 +12,8 @@ is ignored, and XLA split elementwise loops over the 2 cores), and BLAS gets one
 XLA's MJX CPU flag (added by ``fogpr_jax.setup()``) selects older loop emitters that run
 FO-GPR's rank-2 pass ~2x slower; no MJX runs here, so it is off unless ``--mjx-flags``.
 Timings are medians over interleaved repeats; the numpy/scipy ratio is measured in the same
-rounds as FO-GPR. Not a test: timings depend on the machine; the JSON records machine,
+rounds as FO-GPR, with the floor of a per-call step beside it (calls that only donate A_inv, read
+it, and write a rank-2 update of it: what any exact per-call update + predict must pay). Not a test: timings depend on the machine; the JSON records machine,
 versions and load.
 """
 
@@ -273,13 +274,71 @@ def ratio_vs_numpy(reps, T=100, N=300, d=6):
 
     numpy_fn()
     fs = {"fogpr_fast_call": fast_fn, "fogpr_fused_scan": lambda: jax.block_until_ready(run(s, p, Xs, Ys)),
-          "numpy_refit": numpy_fn}
-    res = rounds(fs, reps, {"fogpr_fast_call": T, "fogpr_fused_scan": T, "numpy_refit": Tn})
+          "numpy_refit": numpy_fn, **floor_fns(s.A_inv, Xs, T)}
+    res = rounds(fs, reps, {"numpy_refit": Tn, **{k: T for k in fs if k != "numpy_refit"}})
     out = {k: float(np.median(v)) for k, v in res.items()}
     n = np.asarray(res["numpy_refit"])
     out["ratio_per_call"] = float(np.median(n / np.asarray(res["fogpr_fast_call"])))
     out["ratio_scan"] = float(np.median(n / np.asarray(res["fogpr_fused_scan"])))
+    # The most any per-call update + predict of this form could reach: the refit over the
+    # floor call's time (dispatch + one read + one read-write pass of A_inv, nothing else).
+    out["ratio_bound_per_call"] = float(np.median(n / np.asarray(res["floor_read_write_call"])))
     return out
+
+
+def floor_fns(A_inv, Xs, T):
+    """Per-step callables for the floor of a per-call FO-GPR step (M = A_inv's size), each
+    donating A_inv and a small buffer and fetching a small result per call, as ``gp.fast``:
+
+    - ``floor_empty_call``: nothing computed (the dispatch of a donated call);
+    - ``floor_read_call``: one (2, M)·(M, M) read of A_inv (``fogpr._matvec2``, the fused
+      step's A_inv b and A_inv k_*);
+    - ``floor_read_write_call``: that read, then the rank-2 update pass over A_inv
+      (``fogpr._rank_update``): what the fused update + predict cannot do without;
+    - ``passes_in_scan``: the same two passes in a ``lax.scan`` (what of the fused scan step
+      is A_inv work).
+    """
+    from fogpr_jax.gp.fogpr import _matvec2, _rank_update
+
+    M = A_inv.shape[0]
+    reps = -(-M // Xs[0].shape[0])
+    vec = lambda x: jnp.tile(x, reps)[:M]  # noqa: E731  (an (M,) vector from the input)
+
+    def passes(A, x, write):
+        V = jnp.stack([vec(x), vec(x[::-1])])
+        AV = _matvec2(A, V.T).T
+        if write:
+            A = _rank_update(A, AV[0, 0] == AV[0, 0], (1e-9 * AV[0], V[0]), (1e-9 * AV[1], V[1]))
+        return A, jnp.sum(AV * AV)  # every entry of the read is used (none sliced away)
+
+    calls = {
+        "floor_empty_call": lambda A, b, x: (A, b + x[0]),
+        "floor_read_call": lambda A, b, x: (A, b + passes(A, x, False)[1]),
+        "floor_read_write_call": lambda A, b, x: (lambda Ar: (Ar[0], b + Ar[1]))(passes(A, x, True)),
+    }
+    box = {k: [jnp.copy(A_inv), jnp.zeros(8, A_inv.dtype)] for k in calls}
+    fs = {}
+    for k, fn in calls.items():
+        f = jax.jit(fn, donate_argnums=(0, 1))
+
+        def run_calls(k=k, f=f):
+            A, b = box[k]
+            for x in Xs[:T]:
+                A, b = f(A, b, x)
+                np.asarray(b)
+            box[k] = [A, b]
+
+        run_calls()
+        fs[k] = run_calls
+
+    @jax.jit
+    def scan_passes(A, X):
+        return jax.lax.scan(lambda A, x: passes(A, x, True), A, X)
+
+    Xarr = jnp.stack(Xs[:T])
+    jax.block_until_ready(scan_passes(A_inv, Xarr))
+    fs["passes_in_scan"] = lambda: jax.block_until_ready(scan_passes(A_inv, Xarr))
+    return fs
 
 
 def main():
@@ -321,6 +380,10 @@ def main():
     res["speedup_vs_numpy_N300_per_call"] = r["ratio_per_call"]
     print(f"numpy {r['numpy_refit']:.0f} µs; FO-GPR per call {r['fogpr_fast_call']:.1f} µs "
           f"({r['ratio_per_call']:.1f}x), in a scan {r['fogpr_fused_scan']:.1f} µs ({r['ratio_scan']:.1f}x)")
+    print(f"floor of a per-call step (donated A_inv, a result fetched), µs: empty "
+          f"{r['floor_empty_call']:.1f}, one read of A_inv {r['floor_read_call']:.1f}, read + rank-2 "
+          f"write {r['floor_read_write_call']:.1f} (numpy over it: {r['ratio_bound_per_call']:.1f}x); "
+          f"the two passes in a scan {r['passes_in_scan']:.1f}")
 
     print("\nStandard GPR (Cholesky refit every step) vs numpy/scipy, d=6")
     print(f"{'N':>6} {'jax scan µs':>12} {'numpy µs':>10}")

@@ -38,6 +38,20 @@ def gp():
           _table(["N", "JAX, in a scan", "numpy/scipy"], rows), "",
           f"FO-GPR in a scan vs numpy/scipy refit at N = 300: **{d['speedup_vs_numpy_N300']:.0f}×**.",
           ""]
+    r = d.get("vs_numpy_N300", {})
+    if "floor_read_write_call" in r:
+        rows = [("numpy/scipy refit + predict, N = 300", f"{r['numpy_refit']:.0f}", "1"),
+                ("FO-GPR update + predict, `gp.fast` per call", f"{r['fogpr_fast_call']:.0f}",
+                 f"{r['ratio_per_call']:.1f}"),
+                ("the same in a scan", f"{r['fogpr_fused_scan']:.0f}", f"{r['ratio_scan']:.1f}"),
+                ("floor: an empty call donating A⁻¹", f"{r['floor_empty_call']:.0f}", ""),
+                ("floor: the call reading A⁻¹ once", f"{r['floor_read_call']:.0f}", ""),
+                ("floor: the call's read + rank-2 write of A⁻¹, nothing else",
+                 f"{r['floor_read_write_call']:.0f}", f"{r['ratio_bound_per_call']:.1f}"),
+                ("the two passes alone, in a scan", f"{r['passes_in_scan']:.0f}", "")]
+        s += ["**Per call against a refit, and the floor of a per-call step** (M = N = 300, d = 6; "
+              "same interleaved rounds; refit / row per round, median)",
+              _table(["what", "µs per step", "refit / it"], rows), ""]
     dr = d["drift"]
     ns = list(dr["stable"])
     rows = [(v, *(f"{dr[v][n]['rel_err']:.1e}" for n in ns)) for v in dr]
