@@ -27,7 +27,11 @@ model:
   # 1/16 -> 9/16; clean 11/16 -> 12/16). Bounds: GPParams defaults.
   hyper_every: 10
   # Normalised (NLMS) steps: bounded for 0 < rate < 2 at any feature size (fogpr_jax.gp.mean).
-  mean_lr: 0.5
+  # 0.3, the linear baseline's rate (was 0.5): over the 160 tuning seeds per condition of the
+  # five tasks, k clean/noisy 130/138 against 121/140; the clean plastic sheet 40/48 against
+  # 35/48 (seeds 0-47). 0.2 on the sheet 0-23: 18/24 clean (0.3: 19/24);
+  # benchmarks/results/mean_lr_tuning.json.
+  mean_lr: 0.3
   # The mean fitted forward (dx on dp: the command is exact, the feature change noisy) and
   # inverted with this damping (fogpr_jax.gp.mean; 0: dp fitted on dx, attenuated by the noise).
   # Tuning seeds 0-47 (benchmarks/results/mean_damping_tuning.json): 0.1 against 0, summed over
