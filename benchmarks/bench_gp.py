@@ -12,9 +12,9 @@ is ignored, and XLA split elementwise loops over the 2 cores), and BLAS gets one
 XLA's MJX CPU flag (added by ``fogpr_jax.setup()``) selects older loop emitters that run
 FO-GPR's rank-2 pass ~2x slower; no MJX runs here, so it is off unless ``--mjx-flags``.
 Timings are medians over interleaved repeats; the numpy/scipy ratio is measured in the same
-rounds as FO-GPR, with the floor of a per-call step beside it (calls that only donate A_inv, read
-it, and write a rank-2 update of it: what any exact per-call update + predict must pay). Not a test: timings depend on the machine; the JSON records machine,
-versions and load.
+rounds as FO-GPR, with the floor of a per-call step beside it (calls that only donate A_inv,
+read it, and write a rank-2 update of it: what any exact per-call update + predict must pay).
+Not a test: timings depend on the machine; the JSON records machine, versions and load.
 """
 
 from __future__ import annotations
@@ -311,11 +311,14 @@ def floor_fns(A_inv, Xs, T):
             A = _rank_update(A, AV[0, 0] == AV[0, 0], (1e-9 * AV[0], V[0]), (1e-9 * AV[1], V[1]))
         return A, jnp.sum(AV * AV)  # every entry of the read is used (none sliced away)
 
-    calls = {
-        "floor_empty_call": lambda A, b, x: (A, b + x[0]),
-        "floor_read_call": lambda A, b, x: (A, b + passes(A, x, False)[1]),
-        "floor_read_write_call": lambda A, b, x: (lambda Ar: (Ar[0], b + Ar[1]))(passes(A, x, True)),
-    }
+    def call(write):
+        def fn(A, b, x):
+            A_new, used = passes(A, x, write)
+            return A_new, b + used
+        return fn
+
+    calls = {"floor_empty_call": lambda A, b, x: (A, b + x[0]),
+             "floor_read_call": call(False), "floor_read_write_call": call(True)}
     box = {k: [jnp.copy(A_inv), jnp.zeros(8, A_inv.dtype)] for k in calls}
     fs = {}
     for k, fn in calls.items():
@@ -381,8 +384,9 @@ def main():
     print(f"numpy {r['numpy_refit']:.0f} µs; FO-GPR per call {r['fogpr_fast_call']:.1f} µs "
           f"({r['ratio_per_call']:.1f}x), in a scan {r['fogpr_fused_scan']:.1f} µs ({r['ratio_scan']:.1f}x)")
     print(f"floor of a per-call step (donated A_inv, a result fetched), µs: empty "
-          f"{r['floor_empty_call']:.1f}, one read of A_inv {r['floor_read_call']:.1f}, read + rank-2 "
-          f"write {r['floor_read_write_call']:.1f} (numpy over it: {r['ratio_bound_per_call']:.1f}x); "
+          f"{r['floor_empty_call']:.1f}, one read of A_inv {r['floor_read_call']:.1f}, "
+          f"read + rank-2 write {r['floor_read_write_call']:.1f} "
+          f"(numpy over it: {r['ratio_bound_per_call']:.1f}x); "
           f"the two passes in a scan {r['passes_in_scan']:.1f}")
 
     print("\nStandard GPR (Cholesky refit every step) vs numpy/scipy, d=6")

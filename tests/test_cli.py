@@ -247,8 +247,9 @@ def _sigint_after(cfg_file, out: Path, n_chunks: int, cancellable: bool, twice: 
 
     started = out.parent / "chunk-started"
     proc = subprocess.Popen([sys.executable, "-c", _SIGINT_SCRIPT, str(Path(__file__).parent),
-                             "1" if cancellable else "0", str(started), str(_SLOW_WAITS), "sweep", str(cfg_file),
-                             "--out", str(out), "--set", "controller.eta=0.5"],
+                             "1" if cancellable else "0", str(started), str(_SLOW_WAITS),
+                             "sweep", str(cfg_file), "--out", str(out),
+                             "--set", "controller.eta=0.5"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines: list[tuple[float, str]] = []
     reader = threading.Thread(target=lambda: lines.extend((time.monotonic(), l)
