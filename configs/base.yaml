@@ -38,6 +38,11 @@ model:
   # the four non-folding tasks, +7 clean and +11 noisy successes (peg-in-hole stretchable
   # +6 / +7); 0.03, 0.3 and 1 no better.
   mean_damping: 0.1
+  # The forward step's regulariser eps_F (squared command units; fogpr_jax.gp.mean.forward_step):
+  # 1, the inverse fit's. 0.1 (a faster forward model) cured towel folding's overshoot after its
+  # demonstration on the seeds traced, but lost 11 clean and 4 noisy successes over 144 tuning
+  # seeds of four tasks (benchmarks/results/forward_eps_tuning.json).
+  forward_eps: 1.0
   # Linear baseline (model.kind: linear): the best single rate over the tasks, normalised.
   normalized: true
   linear_lr: 0.3

@@ -53,7 +53,7 @@ def at_most_key(other: str) -> Constraint:
     return check
 
 
-for _k in ("model.sigma_rbf", "model.sigma_n", "controller.eta",
+for _k in ("model.sigma_rbf", "model.sigma_n", "model.forward_eps", "controller.eta",
            "controller.max_speed", "controller.state_scale"):
     register_constraint(_k, positive)
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",

@@ -113,7 +113,8 @@ def standard_gpr(
         dp = _common.check_vector("dp", dp, dim_y, dt, "dim_y, the gripper velocity")
         ok_in, dx, dp = _common.finite_pair(dx, dp)
         W, opt_state, F = mean_update(opt, state.W, state.opt_state, state.F, dx, dp, params.mean_lr,
-                                      params.mean_damping, n_inputs=mean_inputs)
+                                      params.mean_damping, n_inputs=mean_inputs,
+                                      forward_eps=params.forward_eps)
         i = jnp.mod(state.n_updates, N)  # slots fill in order, then the oldest is replaced
         at_i = jnp.arange(N) == i
         X = jnp.where(at_i[:, None], dx[None, :], state.X)

@@ -279,7 +279,8 @@ def fogpr(
         others = state.mask & ~at_i  # points that stay
 
         W, opt_state, F = mean_update(opt, state.W, state.opt_state, state.F, dx, dp, params.mean_lr,
-                                      params.mean_damping, n_inputs=mean_inputs, forward=mean_forward)
+                                      params.mean_damping, n_inputs=mean_inputs, forward=mean_forward,
+                                      forward_eps=params.forward_eps)
 
         b = jnp.where(others, rbf_vector(state.X, dx, sig_rbf), 0)
         # Old column of K at slot i (zero while growing): for row sums and the rank-2 form.

@@ -92,10 +92,15 @@ def _mask_inputs(dx, n_inputs):
     return dx
 
 
-def forward_step(F, dx, dp, lr, n_inputs: int | None = None):
+def forward_step(F, dx, dp, lr, n_inputs: int | None = None, eps=MEAN_EPS):
     r"""One normalised step of the forward model δx ≈ Fᵀ δp (F (p, d), as W's shape).
 
-    .. math::  F \leftarrow F + γ\, \frac{δp\, (δx - F^T δp)^T}{ε_W + ‖δp‖^2}.
+    .. math::  F \leftarrow F + γ\, \frac{δp\, (δx - F^T δp)^T}{ε_F + ‖δp‖^2}.
+
+    ``eps`` is ε_F (``GPParams.forward_eps``, default :data:`MEAN_EPS`), in squared units of the
+    regressor δp: commands are at most about one unit per gripper, so ε_F = 1 slows the step to
+    a fraction ‖δp‖² / (ε_F + ‖δp‖²) of γ. A forward model short of its gain is a bold one (its
+    damped inverse asks for more than the object does); a fast one follows each pair's noise.
 
     The regressor is the command δp, known exactly; the sensing noise of δx is in the target,
     where least squares stays unbiased (fitting δp on a noisy δx attenuates W by the ratio of
@@ -103,7 +108,7 @@ def forward_step(F, dx, dp, lr, n_inputs: int | None = None):
     """
     dx = _mask_inputs(dx, n_inputs)
     e = dx - F.T @ dp
-    step = jnp.outer(dp, e) / (MEAN_EPS + jnp.dot(dp, dp))
+    step = jnp.outer(dp, e) / (jnp.asarray(eps, dp.dtype) + jnp.dot(dp, dp))
     return F + jnp.asarray(lr, F.dtype) * step.astype(F.dtype)
 
 
@@ -119,7 +124,7 @@ def forward_inverse(F, damping):
 
 
 def mean_update(optimizer, W, opt_state, F, dx, dp, lr, damping, n_inputs: int | None = None,
-                forward: bool = True):
+                forward: bool = True, forward_eps=MEAN_EPS):
     """The linear mean's step, inverse or forward by ``damping`` (a runtime number).
 
     ``damping`` = 0: W by :func:`mean_step` (δp on δx). ``damping`` > 0: the forward model F by
@@ -127,13 +132,14 @@ def mean_update(optimizer, W, opt_state, F, dx, dp, lr, damping, n_inputs: int |
     (one (p, d) product), so the choice vmaps. The forward fit is always the normalised rule of
     :func:`forward_step`; a custom ``optimizer`` drives the inverse fit only. ``forward=False``
     (static) leaves out the damped inverse, for callers that know ``damping`` is 0: the same
-    result, without its (p, p) solve (a LAPACK call on CPU).
+    result, without its (p, p) solve (a LAPACK call on CPU). ``forward_eps``: ε_F of
+    :func:`forward_step`.
 
     Returns:
       (W_new, opt_state_new, F_new).
     """
     W_inv, opt_state = mean_step(optimizer, W, opt_state, dx, dp, lr, n_inputs=n_inputs)
-    F_new = forward_step(F, dx, dp, lr, n_inputs)
+    F_new = forward_step(F, dx, dp, lr, n_inputs, forward_eps)
     if not forward:
         return W_inv, opt_state, F_new
     fwd = jnp.asarray(damping) > 0

@@ -43,6 +43,12 @@ class GPParams(NamedTuple):
         unbiased under sensing noise) and W = (F Fᵀ + λ I)⁻¹ F, the damped inverse (gain at
         most 1/(2√λ) along any direction; ``fogpr_jax.gp.mean.forward_inverse``). Units of
         the model's (normalised) inputs and outputs.
+      forward_eps: regulariser ε_F of the forward model's normalised step,
+        γ δp eᵀ / (ε_F + ‖δp‖²) (``fogpr_jax.gp.mean.forward_step``), in squared command units
+        (δp / dp_scale). The default 1 is the inverse fit's ε_W (``MEAN_EPS``); commands are
+        at most one unit per gripper, so at ε_F = 1 the forward model learns at a fraction
+        ‖δp‖² / (1 + ‖δp‖²) of ``mean_lr`` (a quarter for 4 mm steps of two grippers at
+        dp_scale 1 cm). Smaller is faster, and follows each pair's noise more closely.
     """
 
     sigma_rbf: float = 0.6
@@ -60,6 +66,7 @@ class GPParams(NamedTuple):
     sigma_n_min: float = 1e-3
     sigma_n_max: float = 1.0
     mean_damping: float = 0.0
+    forward_eps: float = 1.0
 
     def check(self, max_capacity: int | None = None) -> GPParams:
         """Refuse values no model can use; returns ``self``.
@@ -145,7 +152,8 @@ def validate(params: GPParams, *, max_capacity: int | None = None, kernel: bool 
     Args:
       params: a :class:`GPParams`.
       max_capacity: check ``1 <= capacity <= max_capacity`` (FO-GPR); None skips capacity.
-      kernel: check ``sigma_rbf > 0``, ``sigma_n >= 0`` and ``mean_damping >= 0`` (finite).
+      kernel: check ``sigma_rbf > 0``, ``sigma_n >= 0``, ``mean_damping >= 0`` and
+        ``forward_eps > 0`` (finite).
       hyper: check the learned-σ settings: ``0 < sigma_rbf_min <= sigma_rbf_max``,
         ``0 < sigma_n_min <= sigma_n_max``, ``hyper_every >= 0``, ``hyper_steps >= 0``.
 
@@ -164,6 +172,8 @@ def validate(params: GPParams, *, max_capacity: int | None = None, kernel: bool 
         _require("sigma_n", params.sigma_n, lambda v: finite(v) & (v >= 0), "a finite noise std >= 0")
         _require("mean_damping", params.mean_damping, lambda v: finite(v) & (v >= 0),
                  "a finite damping >= 0 (0: the inverse mean)")
+        _require("forward_eps", params.forward_eps, lambda v: finite(v) & (v > 0),
+                 "a finite regulariser > 0 (the forward step divides by forward_eps + |dp|^2)")
     if max_capacity is not None:
         cap = int(max_capacity)
         _require("capacity", params.capacity, lambda v: (v == np.round(v)) & (v >= 1) & (v <= cap),

@@ -155,3 +155,48 @@ def test_the_damped_inverse_bounds_every_gain_and_negative_damping_is_refused(rn
         np.testing.assert_allclose(np.sort(s), np.sort(sF / (sF**2 + lam)), rtol=1e-8)
     with pytest.raises(ValueError, match="GPParams.mean_damping must be a finite damping >= 0"):
         gp.fogpr(max_capacity=4, dim_x=2, dim_y=2).init(gp.GPParams(capacity=4, mean_damping=-0.1))
+
+
+def test_forward_eps_sets_the_forward_steps_regulariser_in_both_gp_models(stream):
+    """``GPParams.forward_eps`` ε_F is the regulariser of the forward recurrence
+    F ← F + γ δp (δx − Fᵀδp)ᵀ / (ε_F + ‖δp‖²); the inverse fit keeps ε_W = 1."""
+    X, Y = stream(20, step=0.2)
+    params = gp.GPParams(mean_lr=0.3, capacity=30, mean_damping=0.05, forward_eps=0.1)
+    F = np.zeros((6, 6))
+    for dx, dp in zip(X, Y):
+        F = F + 0.3 * np.outer(dp, dx - F.T @ dp) / (0.1 + dp @ dp)
+    for model in (gp.fogpr(max_capacity=30, dim_x=6, dim_y=6), gp.standard_gpr(max_points=30, dim_x=6, dim_y=6)):
+        s = jax.jit(lambda s: jax.lax.scan(lambda s, xy: (model.update(s, params, *xy), None), s, (X, Y))[0])(
+            model.init(params))
+        np.testing.assert_allclose(np.asarray(s.F), F, rtol=1e-11, atol=1e-13)
+    with pytest.raises(ValueError, match="GPParams.forward_eps must be a finite regulariser > 0"):
+        gp.fogpr(max_capacity=4, dim_x=2, dim_y=2).init(gp.GPParams(capacity=4, forward_eps=0.0))
+
+
+def test_a_forward_model_short_of_its_data_overshoots_unless_forward_eps_fits_the_command_scale():
+    """Commands of 0.4 units per gripper (4 mm at dp_scale 1 cm), one object direction: after
+    8 pairs the forward step at ε_F = 1 has learned less than half of the gain, and its damped
+    inverse asks for more than twice the move the query needs (the towel's overshoot after
+    its demonstration). At ε_F = 0.1 the same 8 pairs leave it within 25 %."""
+    p, d, lam = 6, 9, 0.1
+    u = np.zeros(p)
+    u[[0, 3]] = 1 / np.sqrt(2)                       # both grippers along x
+    v = np.linspace(1.0, 2.0, d)
+    v /= np.linalg.norm(v)
+    s_true = 5.0                                     # |δx| per unit |δp| (model units)
+    J = s_true * np.outer(v, u)                      # δx = J δp
+    dp = 0.4 * np.sqrt(2) * u                        # 0.4 per gripper
+
+    def first_command(eps):
+        params = gp.GPParams(mean_lr=0.3, capacity=20, mean_damping=lam, forward_eps=eps, sigma_n=0.1)
+        model = gp.fogpr(max_capacity=20, dim_x=d, dim_y=p)
+        pairs = (np.tile(J @ dp, (8, 1)), np.tile(dp, (8, 1)))
+        q = 4.0 * v                                  # asks the features for |δx| = 4
+        run = jax.jit(lambda s: model.predict(jax.lax.scan(
+            lambda s, xy: (model.update(s, params, *xy), None), s, pairs)[0], params, q)[0])
+        return np.asarray(run(model.init(params)))
+
+    need = 4.0 / s_true                              # the move that does it: 0.8 along u
+    over, fitted = first_command(1.0), first_command(0.1)
+    assert np.dot(over, u) > 2.0 * need
+    assert abs(np.dot(fitted, u) - need) < 0.25 * need
