@@ -159,7 +159,7 @@ def test_the_damped_inverse_bounds_every_gain_and_negative_damping_is_refused(rn
 
 def test_forward_eps_sets_the_forward_steps_regulariser_in_both_gp_models(stream):
     """``GPParams.forward_eps`` ε_F is the regulariser of the forward recurrence
-    F ← F + γ δp (δx − Fᵀδp)ᵀ / (ε_F + ‖δp‖²); the inverse fit keeps ε_W = 1."""
+    F ← F + γ δp (δx − Fᵀδp)ᵀ / (ε_F + ‖δp‖²) (numpy reference), and 0 is refused."""
     X, Y = stream(20, step=0.2)
     params = gp.GPParams(mean_lr=0.3, capacity=30, mean_damping=0.05, forward_eps=0.1)
     F = np.zeros((6, 6))
