@@ -38,7 +38,7 @@ from fogpr_jax import experiment
 TASKS = ("rolled_towel", "plastic_sheet", "peg_in_hole_unstretchable", "peg_in_hole_stretchable", "towel_folding")
 CONDITIONS = {"clean": {"noise_std": 0.0, "dropout_prob": 0.0}, "noisy": {"noise_std": 1e-3, "dropout_prob": 0.1}}
 METHODS = {"fogpr": [], "linear": ["model.kind=linear"], "offline": ["model.kind=offline_gpr"]}
-COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured", "n_stall_explore", "gp_guard",
+COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured", "n_stall_explore", "n_local", "gp_guard",
             "gp_skipped", "sim_failed", "n_floored", "n_gapped")
 
 

@@ -94,6 +94,13 @@ controller:
   # 2 (dying out faster near the goal, where the sheet's commands random-walk): the same
   # tuning seeds, k/160 clean/noisy, 145/145 against 143/151.
   stall_fade: 1.0
+  # Local map (fogpr_jax.control.servo): at the same stall the command's mean moves, with the
+  # same weight, toward the damped inverse of a fast NLMS forward map of the last steps'
+  # commands and responses (counted in n_local). At 0.1, tuning seeds (sheet 0-47, pegs 0-15
+  # and 16-31, rolled towel 16-31, towel folding 8-71; 8-seed batches), k/160 clean/noisy:
+  # 135/141 against 132/136 with it off (benchmarks/results/local_map_tuning.json).
+  local_rate: 0.1
+  local_damping: 0.1
   # Learn only between frames with this fraction of the points measured (0: from estimates
   # too). Tried at 0.9: peg-in-hole unstretchable noisy 1/8 (fewer pairs, no better ones).
   min_seen: 0.0

@@ -85,6 +85,8 @@ METRICS: dict[str, tuple[str, str]] = {
                      "controller.min_seen of its feedback points measured"),
     "n_stall_explore": ("steps per rollout", "steps with a stall's extra exploration "
                         "(controller.stall_explore)"),
+    "n_local": ("steps per rollout", "steps whose command moved toward the local map's "
+                "(controller.local_rate)"),
     "gp_sigma_rbf": ("unitless", "the model's σ_RBF at the end (inputs in units of "
                      "controller.dx_scale; nan for models without it)"),
     "gp_sigma_n": ("unitless", "the model's σ_n at the end (outputs in units of "

@@ -70,13 +70,14 @@ class Metrics(NamedTuple):
         or lost for more than ``tracker.max_age`` frames).
       track_rmse: RMS error of the tracked feedback points against the true ones [m].
       n_invalid, n_nonfinite, n_query_clipped, n_gated, n_saturated, n_unmeasured,
-      n_stall_explore: the
+      n_stall_explore, n_local: the
         controller's rescue counters (``fogpr_jax.control.ServoState``): steps with invalid
         features (zero command), non-finite commands zeroed, queries shrunk by the trust region,
         spans dropped unlearned (``max_learn_span`` steps without ``min_learn_step`` of motion),
         commands cut to ``max_speed``, spans dropped because an end frame had fewer than
         ``controller.min_seen`` of its feedback points measured, steps with a stall's extra
-        exploration (``controller.stall_explore``).
+        exploration (``controller.stall_explore``), steps whose command moved toward the local
+        map's (``controller.local_rate``).
       gp_sigma_rbf, gp_sigma_n: the model's σ_RBF and σ_n at the end (learned online when
         ``model.hyper_every > 0``; NaN for models without them); gp_hyper_clamped: times an
         adapted value was clipped to its bounds.
@@ -104,6 +105,7 @@ class Metrics(NamedTuple):
     n_saturated: jax.Array
     n_unmeasured: jax.Array
     n_stall_explore: jax.Array
+    n_local: jax.Array
     gp_sigma_rbf: jax.Array
     gp_sigma_n: jax.Array
     gp_hyper_clamped: jax.Array

@@ -111,6 +111,8 @@ def test_unknown_key_error_names_the_key_and_suggests_the_closest():
     ({"controller": {"max_boost": 0.5}}, "controller.max_boost", ">= 1"),
     ({"controller": {"stall_explore": -1e-3}}, "controller.stall_explore", ">= 0"),
     ({"controller": {"stall_fade": -1.0}}, "controller.stall_fade", ">= 0"),
+    ({"controller": {"local_rate": -0.1}}, "controller.local_rate", ">= 0"),
+    ({"controller": {"local_damping": 0.0}}, "controller.local_damping", "> 0"),
     ({"tracker": {"lost_command": -1.0}}, "tracker.lost_command", "[0, 1]"),
     ({"axes": {"controller.eta": []}}, "axes.controller.eta", "non-empty"),
     ({"axes": {"controller.eta": 0.5}}, "axes.controller.eta", "non-empty list"),

@@ -54,11 +54,12 @@ def at_most_key(other: str) -> Constraint:
 
 
 for _k in ("model.sigma_rbf", "model.sigma_n", "model.forward_eps", "controller.eta",
-           "controller.max_speed", "controller.state_scale"):
+           "controller.max_speed", "controller.state_scale", "controller.local_damping"):
     register_constraint(_k, positive)
 for _k in ("controller.explore_scale", "controller.warmup_steps", "controller.warmup_scale",
            "controller.max_query", "controller.min_learn_step", "controller.demo_steps",
            "controller.demo_scale", "controller.stall_explore", "controller.stall_fade",
+           "controller.local_rate",
            "env.noise_std", "env.dropout_burst", "model.mean_lr", "model.mean_damping",
            "model.linear_lr", "model.linear_eps", "tracker.max_age"):
     register_constraint(_k, nonnegative)

@@ -39,6 +39,12 @@ Robustness (every rescue is counted in the state, see :class:`ServoState`):
   the command gets extra noise of std ``stall_explore`` × clip(1 − max_boost ĝ, 0, 1) ×
   min(1, ‖q‖), so that new pairs show the model the object's response
   (``n_stall_explore``). 0 disables it.
+- *local map* (``local_rate``, not in the paper): the same stall also moves the command's mean,
+  with the same weight, toward the damped inverse of a fast forward map fitted to the last
+  few steps' commands and responses (normalised LMS), so that the object's response to the
+  stall's exploration is acted on at once rather than only after the GP has learned it; near
+  the goal the learned model's pairs are sparse and noisy where this map is fresh
+  (``n_local``). 0 disables it.
 - invalid features (lost points, NaN) command zero and learn nothing (``n_invalid``); a
   non-finite command is zeroed (``n_nonfinite``); the speed cap counts ``n_saturated``.
 - *state input* (``servo(..., state_input=True)``, not in the paper): the model's input is
@@ -74,7 +80,7 @@ __all__ = ["ControlParams", "ServoParams", "ServoState", "Controller", "servo", 
 
 # The rescue counters of ServoState (reported per rollout in fogpr_jax.rollout.Metrics).
 COUNTERS = ("n_invalid", "n_nonfinite", "n_query_clipped", "n_gated", "n_saturated", "n_unmeasured",
-            "n_stall_explore")
+            "n_stall_explore", "n_local")
 
 
 class ControlParams(NamedTuple):
@@ -125,6 +131,15 @@ class ControlParams(NamedTuple):
         ``n_stall_explore``. 0 = off. Needs ``sample=True``.
       stall_fade: exponent of the stall exploration's fade with the query's length (1: in
         proportion to it; 2: as its square, so that it dies out faster near the goal).
+      local_rate: rate of the local forward map (0 = off; needs ``gain_adapt``): a per-step
+        normalised least-mean-squares fit F of the features' change on the commands since the
+        last valid frame, both in model units (F ← F + rate·u eᵀ/(0.01 + uᵀu), u = Δp/dp_scale,
+        e = Δx/dx_scale − Fᵀu). Where the commands stall (ĝ below ``1 / max_boost``) the
+        command's mean moves toward the damped inverse of F, (F Fᵀ + λ I)⁻¹ F q, with weight
+        clip(1 − max_boost ĝ, 0, 1), the stall exploration's: the last few steps' response of
+        the object, where the learned model's commands do nothing (each such step counts in
+        ``n_local``). The stall exploration's steps are what it learns from.
+      local_damping: λ of the local map's damped inverse (model units; > 0).
       state_scale: unit of the state part of the model's input (``state_input``), as a multiple
         of ``dx_scale``: states this far apart (in feature units, ``state_scale * dx_scale``)
         are one RBF input unit apart, like two feature changes one ``dx_scale`` apart.
@@ -154,6 +169,8 @@ class ControlParams(NamedTuple):
     stall_fade: float = 1.0
     min_seen: float = 0.0
     state_scale: float = 10.0
+    local_rate: float = 0.0
+    local_damping: float = 0.1
 
 
 class ServoParams(NamedTuple):
@@ -184,6 +201,8 @@ class ServoState(NamedTuple):
       n_saturated: commands cut to ``max_speed``.
       n_unmeasured: spans dropped unlearned because an end frame had fewer than ``min_seen``
         of its points measured.
+      n_stall_explore: steps with a stall's extra exploration (``stall_explore``).
+      n_local: steps whose command mean was moved toward the local map's (``local_rate``).
       anchor_seen: whether the anchor frame had ``min_seen`` of its points measured.
       x_last: (dim_x,) features at the last step; req_last: (dim_x,) the feature change the
         last command asked for, in the model's input units (``dx_scale``; zero when it was not
@@ -192,6 +211,8 @@ class ServoState(NamedTuple):
         boost: the gain multiplier used at the last step (1 with ``gain_adapt = 0``).
       x_ref: (dim_x,) the first valid features: the origin of the state input
         (``state_input``; zeros before the first valid step).
+      F_loc: (dim_y, dim_x) the local forward map (``local_rate``; zeros while off).
+      dp_loc: (dim_y,) the commands since the last valid frame (the local map's input).
     """
 
     model: Any
@@ -208,6 +229,7 @@ class ServoState(NamedTuple):
     n_saturated: jax.Array
     n_unmeasured: jax.Array
     n_stall_explore: jax.Array
+    n_local: jax.Array
     anchor_seen: jax.Array
     x_last: jax.Array
     req_last: jax.Array
@@ -215,6 +237,8 @@ class ServoState(NamedTuple):
     prog_den: jax.Array
     boost: jax.Array
     x_ref: jax.Array
+    F_loc: jax.Array
+    dp_loc: jax.Array
 
 
 class Controller(NamedTuple):
@@ -231,6 +255,24 @@ class Controller(NamedTuple):
     n_grippers: int
     model: Any = None
     with_model: Callable[[Any], Controller] | None = None
+
+
+def _spd_solve(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``a⁻¹ b`` for a small symmetric positive-definite ``a``, by a Cholesky factorisation
+    unrolled over its (static) size: elementwise operations and dots only, no LAPACK call, so
+    a compiled robot loop's step stays one kernel (``fogpr_jax.control.loop``)."""
+    n = a.shape[0]
+    L = jnp.zeros_like(a)
+    for j in range(n):
+        d = jnp.sqrt(a[j, j] - jnp.dot(L[j, :j], L[j, :j]))
+        L = L.at[j, j].set(d).at[j + 1:, j].set((a[j + 1:, j] - L[j + 1:, :j] @ L[j, :j]) / d)
+    y = jnp.zeros_like(b)
+    for i in range(n):
+        y = y.at[i].set((b[i] - jnp.dot(L[i, :i], y[:i])) / L[i, i])
+    x = jnp.zeros_like(b)
+    for i in reversed(range(n)):
+        x = x.at[i].set((y[i] - jnp.dot(L[i + 1:, i], x[i + 1:])) / L[i, i])
+    return x
 
 
 def _clip_per_gripper(dp: jax.Array, n_grippers: int, max_speed):
@@ -321,6 +363,8 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             prog_den=jnp.zeros((), dtype),
             boost=jnp.ones((), dtype),
             x_ref=jnp.zeros((dim_x,), dtype),
+            F_loc=jnp.zeros((dim_y, dim_x), dtype),
+            dp_loc=jnp.zeros((dim_y,), dtype),
         )
 
     def _check(name, a, n):
@@ -398,6 +442,14 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         prog_num = jnp.where(upd_prog, (1 - beta) * state.prog_num
                              + beta * jnp.dot((x - state.x_last) / cp.dx_scale, r), state.prog_num)
         prog_den = jnp.where(upd_prog, (1 - beta) * state.prog_den + beta * rr, state.prog_den)
+        # The local forward map (ControlParams.local_rate): a fast NLMS fit of each valid
+        # frame's feature change on the commands since the last valid frame.
+        lrate = jnp.asarray(cp.local_rate, dtype)
+        u = state.dp_loc / cp.dp_scale
+        e_loc = (x - state.x_last) / cp.dx_scale - state.F_loc.T @ u
+        upd_loc = (lrate > 0) & valid & state.has_prev & (jnp.dot(u, u) > 0)
+        F_loc = jnp.where(upd_loc, state.F_loc + lrate * jnp.outer(u, e_loc) / (1e-2 + jnp.dot(u, u)),
+                          state.F_loc)
         max_boost = jnp.maximum(jnp.asarray(cp.max_boost, dtype), 1.0)
         g_hat = prog_num / jnp.maximum(prog_den, jnp.finfo(dtype).tiny)
         # 1/ĝ up to max_boost at ĝ = 1/max_boost; below that the model's direction is in doubt
@@ -418,6 +470,11 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         mean, var = model.predict(model_state, params.gp, with_state(q, x + 0.5 * cp.dx_scale * q))
         mean = mean.astype(dtype) * cp.dp_scale
         var = jnp.maximum(jnp.asarray(var, dtype), 0.0)
+        G_loc = F_loc @ F_loc.T + jnp.asarray(cp.local_damping, dtype) * jnp.eye(dim_y, dtype=dtype)
+        mean_loc = _spd_solve(G_loc, F_loc @ q) * cp.dp_scale
+        w_loc = jnp.where((beta > 0) & (prog_den > 0) & (lrate > 0),
+                          jnp.clip(1.0 - max_boost * g_hat, 0.0, 1.0), 0.0)
+        mean = (1.0 - w_loc) * mean + w_loc * mean_loc
         k_explore, k_warm = jax.random.split(key)
         # A stall: the commands achieve less than 1/max_boost of what they ask (ĝ below the
         # boost's taper), however confident the model is; exploration then scales with the
@@ -459,6 +516,7 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             n_saturated=state.n_saturated + one(valid & saturated),
             n_unmeasured=state.n_unmeasured + one(unmeasured),
             n_stall_explore=state.n_stall_explore + one(valid & ~scripted & (stall_w > 0)),
+            n_local=state.n_local + one(valid & ~scripted & (w_loc > 0)),
             anchor_seen=jnp.where(re_anchor, measured, state.anchor_seen),
             x_last=jnp.where(valid, x, state.x_last),
             req_last=jnp.where(valid & finite & ~saturated & ~scripted, q, 0.0),
@@ -466,6 +524,8 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
             prog_den=prog_den,
             boost=boost,
             x_ref=jnp.where(valid, x_ref, state.x_ref) if state_input else state.x_ref,
+            F_loc=F_loc,
+            dp_loc=jnp.where(valid, 0.0, state.dp_loc) + dp,
         )
         return new, dp
 
