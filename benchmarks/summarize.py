@@ -150,7 +150,8 @@ def physics(name="physics_success"):
             conv = "—" if r["steps_to_converge_median"] is None else f"{r['steps_to_converge_median']:.0f}"
             resc.append((task, k, c, conv, rc["n_invalid"], rc["n_nonfinite"], rc["n_query_clipped"],
                          rc["n_gated"], rc["n_saturated"], rc["gp_guard"] + rc["gp_skipped"], rc["sim_failed"],
-                         rc.get("n_floored", "—"), rc.get("n_stall_explore", "—")))
+                         rc.get("n_floored", "—"), rc.get("n_stall_explore", "—"),
+                         rc.get("n_local", "—")))
     cond = ("clean = the camera alone, noisy = the camera + 10 % dropout in bursts of 5 frames"
             if "sensor" in m else "noisy = 1 mm noise + 10 % dropout in bursts of 5 frames")
     return "\n".join([
@@ -159,7 +160,8 @@ def physics(name="physics_success"):
         _table(head, rows), "",
         "**Rescues** summed over the seeds (median steps to converge over successes)",
         _table(["task", "method", "cond", "conv", "invalid", "non-finite", "query clipped", "gated",
-                "saturated", "GP guard+skip", "failed worlds", "floored", "stall explored"], resc)])
+                "saturated", "GP guard+skip", "failed worlds", "floored", "stall explored",
+                "local map"], resc)])
 
 
 def oracle():
