@@ -8,6 +8,10 @@ output: {traces: false}
 controller:
   warmup_steps: 10
   mirror: true
+  # The study is of the model's own rate: the base set's local map at stalls stands in for a
+  # map that learns too slowly (on the synthetic rope the lowest rate then ends closest), so
+  # it is off here.
+  local_rate: 0.0
 model:
   kind: linear
 axes:
