@@ -472,14 +472,16 @@ def servo(model, n_grippers: int, *, sample: bool = True, mirror: bool = False, 
         var = jnp.maximum(jnp.asarray(var, dtype), 0.0)
         G_loc = F_loc @ F_loc.T + jnp.asarray(cp.local_damping, dtype) * jnp.eye(dim_y, dtype=dtype)
         mean_loc = _spd_solve(G_loc, F_loc @ q) * cp.dp_scale
-        w_loc = jnp.where((beta > 0) & (prog_den > 0) & (lrate > 0),
-                          jnp.clip(1.0 - max_boost * g_hat, 0.0, 1.0), 0.0)
+        # How far short of 1/max_boost the progress falls: the weight of a stall, shared by the
+        # local map and the stall exploration.
+        shortfall = jnp.where((beta > 0) & (prog_den > 0), jnp.clip(1.0 - max_boost * g_hat, 0.0, 1.0), 0.0)
+        w_loc = jnp.where(lrate > 0, shortfall, 0.0)
         mean = (1.0 - w_loc) * mean + w_loc * mean_loc
         k_explore, k_warm = jax.random.split(key)
         # A stall: the commands achieve less than 1/max_boost of what they ask (ĝ below the
         # boost's taper), however confident the model is; exploration then scales with the
         # shortfall and the query's length (ControlParams.stall_explore).
-        stall_w = jnp.where((beta > 0) & (prog_den > 0), jnp.clip(1.0 - max_boost * g_hat, 0.0, 1.0), 0.0)
+        stall_w = shortfall
         fade = jnp.minimum(1.0, q_norm)
         fade = jnp.where(jnp.asarray(cp.stall_fade) == 1, fade, fade ** jnp.asarray(cp.stall_fade, dtype))
         stall_w = stall_w * fade * (jnp.asarray(cp.stall_explore, dtype) > 0)
