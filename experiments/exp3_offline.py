@@ -6,7 +6,9 @@
 Both controllers are FO-GPR; the offline one (``gp.offline``) stops learning after
 ``model.learn_until`` accepted updates (its model is then frozen, as a model trained offline on
 the first moves), the online one keeps learning. Same seeds, so both start from the same state
-and goal. A sweep config (``configs/experiments/exp3_offline.yaml``, axis ``model.kind``): run
+and goal. Each pair runs with the shared controller's local map at stalls (``local_rate`` 0.1,
+the shipped set: an online NLMS map that keeps adapting whatever the model does) and without it
+(``local_rate`` 0: the learned model alone, the paper's comparison). A sweep config (``configs/experiments/exp3_offline.yaml``, axis ``model.kind``): run
 through ``fogpr_jax.sweep.run_sweep``, raw results in ``results/experiments/exp3_offline/``.
 """
 
@@ -39,18 +41,28 @@ def main(argv=None) -> dict:
         data = _common.run_sweep_config(cfg, data_dir)
     stride = int(spec.structural["output.trace_stride"])
     tol = _common.task_tol(spec)
+    rates = (sorted({float(v) for v in np.asarray(data["controller.local_rate"])}, reverse=True)
+             if "controller.local_rate" in data else [float(spec.numeric.get("controller.local_rate", 0.0))])
     rows, curves = [], {}
-    for kind in ("fogpr", "offline_gpr"):
-        sel = data["model.kind"] == kind
-        tr = np.asarray(data["error_trace"][sel], float)
-        curves[kind] = tr
-        rows.append(_common.outcome_row({"model": kind}, data, sel))
+    for rate in rates:
+        for kind in ("fogpr", "offline_gpr"):
+            sel = np.asarray(data["model.kind"] == kind)
+            if "controller.local_rate" in data:
+                sel = sel & np.isclose(np.asarray(data["controller.local_rate"], float), rate)
+            # "fogpr" / "offline_gpr": the model alone (no local map); "<kind>+map": with it
+            key = kind if rate == 0 else f"{kind}+map"
+            curves[key] = np.asarray(data["error_trace"][sel], float)
+            rows.append(_common.outcome_row({"model": kind, "local_rate": rate}, data, sel))
+            rows[-1]["key"] = key
     fig, (ax,) = _common.new_figure(1, (6.0, 3.6))
-    t = stride * np.arange(1, curves["fogpr"].shape[1] + 1)
-    for kind, tr in curves.items():
+    t = stride * np.arange(1, next(iter(curves.values())).shape[1] + 1)
+    for key, tr in curves.items():
+        kind, _, mapped = key.partition("+")
         mu, sd = tr.mean(0), tr.std(0)
-        ax.plot(t, mu, label=LABELS[kind])
-        ax.fill_between(t, np.maximum(mu - sd, 0), mu + sd, alpha=0.2)
+        color = "C0" if kind == "fogpr" else "C1"
+        ax.plot(t, mu, ls="-" if mapped else "--", color=color,
+                label=LABELS[kind] + (", local map" if mapped else ", model alone"))
+        ax.fill_between(t, np.maximum(mu - sd, 0), mu + sd, alpha=0.12, color=color)
     lu = spec.numeric.get("model.learn_until")
     if lu is not None:
         # mirror learning counts two updates per step
@@ -63,9 +75,10 @@ def main(argv=None) -> dict:
     fig_path = _common.save_figure(fig, out / "error_over_time.png")
     n_seeds = len(spec.seeds)
     figs = [(fig_path, f"Feature error over time on the {spec.structural['task']} scene, online "
-                       f"FO-GPR vs offline GPR (frozen after {lu} updates, dotted): mean ± std "
-                       f"over {n_seeds} seeds; dashed: success tolerance.")]
-    cols = list(rows[0])
+                       f"FO-GPR vs offline GPR (frozen after {lu} updates, dotted), with the "
+                       f"controller's local map at stalls (solid) and the model alone (dashed): "
+                       f"mean ± std over {n_seeds} seeds; thin dashed: success tolerance.")]
+    cols = [c for c in rows[0] if c != "key"]
     table = _common.markdown_table(rows, cols)
     text = [_common.setup_line(spec, args.quick, wall.s), table]
     md = _common.write_report(out, "Experiment 3: online vs offline GPR", text, figs,
@@ -73,7 +86,7 @@ def main(argv=None) -> dict:
                                "error_mean": {k: v.mean(0) for k, v in curves.items()}})
     print(table)
     print(f"report: {md}  ({wall.s:.0f} s)")
-    return {"rows": {r["model"]: r for r in rows}, "curves": curves, "figures": [fig_path],
+    return {"rows": {r["key"]: r for r in rows}, "curves": curves, "figures": [fig_path],
             "report": md}
 
 

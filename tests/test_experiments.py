@@ -140,12 +140,16 @@ def test_exp3_writes_its_report_and_figure(exp3):
 
 def test_exp3_online_gpr_ends_closer_to_the_goal_than_offline_gpr(exp3):
     res, _ = exp3
+    # the models alone ("fogpr", "offline_gpr": local map off) and in the shared controller (+map)
+    assert set(res["rows"]) == {"fogpr", "offline_gpr", "fogpr+map", "offline_gpr+map"}
+    assert {r["local_rate"] for r in res["rows"].values()} == {0.0, 0.1}
     on, off = res["rows"]["fogpr"], res["rows"]["offline_gpr"]
-    assert on["initial_error"] == pytest.approx(off["initial_error"], rel=1e-12)
+    for r in res["rows"].values():
+        assert r["initial_error"] == pytest.approx(on["initial_error"], rel=1e-12)
     assert on["final_error"] < on["initial_error"]
     assert on["final_error"] < off["final_error"]
-    # the curves are the per-seed traces of both models, same shape
-    assert res["curves"]["fogpr"].shape == res["curves"]["offline_gpr"].shape
+    # the curves are the per-seed traces of every row, same shape
+    assert len({c.shape for c in res["curves"].values()}) == 1
 
 
 def test_exp4_writes_its_report_and_figures(exp4):

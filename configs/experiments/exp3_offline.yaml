@@ -14,3 +14,6 @@ controller:
   mirror: true           # 4 features from 6 gripper coordinates: learn (-dx, -dp) too
 axes:
   model.kind: [fogpr, offline_gpr]
+  # with the shared controller's local map at stalls (the shipped 0.1, which keeps adapting online
+  # whatever the model does) and without it (the learned model alone)
+  controller.local_rate: [0.1, 0.0]
