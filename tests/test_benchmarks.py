@@ -57,3 +57,23 @@ def test_summarize_prints_every_table_from_the_committed_results():
     for title in ("Closed-loop success", "Finite-difference Jacobian oracle", "FO-GPR update + predict", "Features",
                   "Controller step", "Scenes"):
         assert title in out
+
+
+@pytest.mark.slow
+def test_trace_cells_reproduces_the_bench_rows_at_its_horizon(tmp_path):
+    # A longer traced run agrees with the bench's shorter run at the bench's horizon: the episode
+    # length enters no step, so the traces explain the report's rows seed by seed.
+    run = lambda *a: subprocess.run([sys.executable, *map(str, a)], capture_output=True, text=True, check=True)  # noqa: E731
+    run(BENCH / "bench_physics_success.py", "--tasks", "synthetic", "--methods", "fogpr", "linear", "--seeds", "3-5",
+        "--steps", 25, "--out", tmp_path / "bench.json")
+    condition = "noisy"  # the sensing noise's keys must line up too
+    run(BENCH / "trace_cells.py", "--task", "synthetic", "--condition", condition, "--seeds", "3-5", "--steps", 40,
+        "--horizon", 25, "--stride", 5, "--out", tmp_path / "trace.json")
+    bench = {r["method"]: r for r in json.loads((tmp_path / "bench.json").read_text())["rows"] if r["condition"] == condition}
+    rows = json.loads((tmp_path / "trace.json").read_text())["rows"]
+    for method in ("fogpr", "linear"):
+        mine = [r for r in rows if r["method"] == method]
+        assert [r["seed"] for r in mine] == [3, 4, 5]
+        assert [r["error_at_horizon"] for r in mine] == pytest.approx(bench[method]["final_error"], rel=1e-9)
+        assert sum(r["success_at_horizon"] for r in mine) == bench[method]["successes"]
+        assert all(len(r["error_trace"]) == 40 // 5 for r in mine)
