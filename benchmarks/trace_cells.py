@@ -13,7 +13,9 @@ rewritten as each method finishes (default ``benchmarks/out/trace_<task>_<condit
 keeps the error trace every ``--stride`` steps.
 
 The rollout's first ``--horizon`` steps are those of a ``--horizon``-step run (the episode length
-enters no step), so the success column reproduces bench_physics_success.py's rows.
+enters no step), so the success column reproduces bench_physics_success.py's rows for the same
+seeds, up to round-off: a batch of another size or another CPU rounds differently, and a loop
+that ends near the tolerance (FO-GPR on towel folding) can end on the other side of it.
 """
 
 from __future__ import annotations
