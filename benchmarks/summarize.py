@@ -154,9 +154,10 @@ def physics(name="physics_success"):
                          rc.get("n_local", "—")))
     cond = ("clean = the camera alone, noisy = the camera + 10 % dropout in bursts of 5 frames"
             if "sensor" in m else "noisy = 1 mm noise + 10 % dropout in bursts of 5 frames")
+    free = ", free-floating grippers (--no-robot)" if {r.get("robot") for r in d["rows"]} == {False} else ""
     return "\n".join([
         f"**Closed-loop success** ({name}.json), seeds {m['seeds']} ({seen}), "
-        f"{m['steps']} steps, k/n (median final/initial error); {cond}",
+        f"{m['steps']} steps{free}, k/n (median final/initial error); {cond}",
         _table(head, rows), "",
         "**Rescues** summed over the seeds (median steps to converge over successes)",
         _table(["task", "method", "cond", "conv", "invalid", "non-finite", "query clipped", "gated",
@@ -181,7 +182,8 @@ def oracle():
 
 
 if __name__ == "__main__":
-    for part in (physics(), physics("physics_success_base"), physics("camera_success_base"),
+    for part in (physics(), physics("physics_success_base"), physics("physics_success_free"),
+                 physics("camera_success_base"),
                  physics("physics_success_tuning"), oracle(), gp(),
                  features(), controller(), sim()):
         if part:
