@@ -58,21 +58,33 @@ def _finite_median(a, sel):
     return v if np.isfinite(v) else None
 
 
-def run_case(task: str, method: str, overrides: list[str], seeds: list[int], steps: int, robot: bool | None,
-             offline_updates: int):
+def case_config(task: str, method: str, overrides: list[str], steps: int, offline_updates: int = 60) -> dict:
+    """configs/<task>.yaml with the method's keys, the episode length and ``overrides``; offline GPR
+    frozen after ``offline_updates`` accepted updates."""
     cfg = config_lib.load_config(ROOT / "configs" / f"{task}.yaml")
     cfg = config_lib.apply_overrides(cfg, METHODS[method] + [f"steps={steps}"] + list(overrides))
+    if method == "offline":
+        cfg["model"]["learn_until"] = offline_updates
+    return cfg
+
+
+def with_condition(p, condition: str):
+    """Rollout params ``p`` with the sensing of ``condition`` (a key of CONDITIONS)."""
+    vals = CONDITIONS[condition]
+    return p._replace(env=p.env._replace(**{k: jnp.asarray(v, p.env.noise_std.dtype) for k, v in vals.items()}))
+
+
+def run_case(task: str, method: str, overrides: list[str], seeds: list[int], steps: int, robot: bool | None,
+             offline_updates: int):
+    cfg = case_config(task, method, overrides, steps, offline_updates)
     if robot is not None:
         cfg["robot"] = robot
     cfg.setdefault("output", {})["traces"] = False
-    if method == "offline":
-        cfg["model"]["learn_until"] = offline_updates
     T = experiment.build_fn(cfg)
     p = experiment.apply_numeric(cfg, T.default_params)
     batch, names = [], []
-    for cond, env_vals in CONDITIONS.items():
-        pc = p._replace(env=p.env._replace(**{k: jnp.asarray(v, p.env.noise_std.dtype) for k, v in env_vals.items()}))
-        batch += [pc] * len(seeds)
+    for cond in CONDITIONS:
+        batch += [with_condition(p, cond)] * len(seeds)
         names += [cond] * len(seeds)
     P = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *batch)
     keys = jax.vmap(jax.random.key)(np.asarray(seeds * len(CONDITIONS)))

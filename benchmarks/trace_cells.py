@@ -7,10 +7,10 @@ Each seed runs ``--steps`` steps (configs/<task>.yaml as shipped, the bench's se
 Per seed and method the table gives: success at the report's horizon (``--horizon``, 300; the
 error below the task's tolerance over the ``success_window`` steps before it), the error there,
 the step from which the error stays below the tolerance up to ``--steps`` (``-``: never), the
-least error (the table prints errors and commands x 1000: mm for the metric features), the median command norm over the 50
-steps before the horizon, and the feature component furthest from its goal there. The JSON,
-rewritten as each method finishes (default ``benchmarks/out/trace_<task>_<condition>.json``),
-keeps the error trace every ``--stride`` steps.
+least error, the median command norm over the 50 steps before the horizon (errors and commands
+printed x 1000: mm for the metric features), and the feature component furthest from its goal
+there. The JSON, rewritten as each method finishes (default
+``benchmarks/out/trace_<task>_<condition>.json``), keeps the error trace every ``--stride`` steps.
 
 The rollout's first ``--horizon`` steps are those of a ``--horizon``-step run (the episode length
 enters no step), so the success column reproduces bench_physics_success.py's rows for the same
@@ -34,19 +34,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from _harness import ROOT, write_json
-from bench_physics_success import CONDITIONS, METHODS, parse_seeds
+from bench_physics_success import CONDITIONS, METHODS, case_config, parse_seeds, with_condition
 
-from fogpr_jax import config as config_lib
 from fogpr_jax import experiment
 
 
 def trace_method(task: str, method: str, condition: str, seeds: list[int], steps: int, overrides: list[str]):
-    cfg = config_lib.load_config(ROOT / "configs" / f"{task}.yaml")
-    cfg = config_lib.apply_overrides(cfg, METHODS[method] + [f"steps={steps}"] + list(overrides))
+    cfg = case_config(task, method, overrides, steps)
     env, _, ro = experiment.build_rollout({**cfg, "output": {"traces": True, "trace_stride": 1}})
-    p = experiment.apply_numeric(cfg, ro.default_params())
-    env_vals = CONDITIONS[condition]
-    p = p._replace(env=p.env._replace(**{k: jnp.asarray(v, p.env.noise_std.dtype) for k, v in env_vals.items()}))
+    p = with_condition(experiment.apply_numeric(cfg, ro.default_params()), condition)
     P = jax.tree.map(lambda a: jnp.stack([jnp.asarray(a)] * len(seeds)), p)
     keys = jax.vmap(jax.random.key)(np.asarray(seeds))
     _, tr = jax.block_until_ready(jax.jit(jax.vmap(ro.run))(P, keys))
