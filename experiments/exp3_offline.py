@@ -8,7 +8,8 @@ Both controllers are FO-GPR; the offline one (``gp.offline``) stops learning aft
 the first moves), the online one keeps learning. Same seeds, so both start from the same state
 and goal. Each pair runs with the shared controller's local map at stalls (``local_rate`` 0.1,
 the shipped set: an online NLMS map that keeps adapting whatever the model does) and without it
-(``local_rate`` 0: the learned model alone, the paper's comparison). A sweep config (``configs/experiments/exp3_offline.yaml``, axis ``model.kind``): run
+(``local_rate`` 0: the learned model alone, the paper's comparison). A sweep config
+(``configs/experiments/exp3_offline.yaml``, axes ``model.kind`` × ``controller.local_rate``): run
 through ``fogpr_jax.sweep.run_sweep``, raw results in ``results/experiments/exp3_offline/``.
 """
 
@@ -41,14 +42,11 @@ def main(argv=None) -> dict:
         data = _common.run_sweep_config(cfg, data_dir)
     stride = int(spec.structural["output.trace_stride"])
     tol = _common.task_tol(spec)
-    rates = (sorted({float(v) for v in np.asarray(data["controller.local_rate"])}, reverse=True)
-             if "controller.local_rate" in data else [float(spec.numeric.get("controller.local_rate", 0.0))])
+    local_rate = np.asarray(data["controller.local_rate"], float)  # an axis of the config
     rows, curves = [], {}
-    for rate in rates:
+    for rate in sorted(set(local_rate.tolist()), reverse=True):
         for kind in ("fogpr", "offline_gpr"):
-            sel = np.asarray(data["model.kind"] == kind)
-            if "controller.local_rate" in data:
-                sel = sel & np.isclose(np.asarray(data["controller.local_rate"], float), rate)
+            sel = np.asarray(data["model.kind"] == kind) & (local_rate == rate)
             # "fogpr" / "offline_gpr": the model alone (no local map); "<kind>+map": with it
             key = kind if rate == 0 else f"{kind}+map"
             curves[key] = np.asarray(data["error_trace"][sel], float)
